@@ -1,0 +1,1 @@
+//! telestab-can

@@ -1,0 +1,1 @@
+//! telestab: the daemon and command line.

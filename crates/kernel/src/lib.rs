@@ -1,8 +1,20 @@
 //! telestab-kernel: the stability mathematics of a telehandler, `no_std` and allocation-free.
+//!
+//! Frames and sign conventions are written once, in [`frames`].
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+mod cg;
+mod error;
+pub mod frames;
+mod geometry;
 mod input;
+mod machine;
 
+pub use cg::{cg_from_dual_weighing, BoomModel, MassModel, MassState, TiltedWeighing, WheelLoads};
+pub use error::{Field, KernelError};
+pub use frames::{Attitude, GRAVITY_MPS2};
+pub use geometry::{ContactId, Edge, Geometry, Side, SupportPolygon, MAX_CONTACTS};
 pub use input::Input;
+pub use machine::{LoadCell, Machine, Tyres};

@@ -10,11 +10,17 @@ mod error;
 pub mod frames;
 mod geometry;
 mod input;
+mod loads;
 mod machine;
+mod pyramid;
+mod transfer;
 
 pub use cg::{cg_from_dual_weighing, BoomModel, MassModel, MassState, TiltedWeighing, WheelLoads};
 pub use error::{Field, KernelError};
 pub use frames::{Attitude, GRAVITY_MPS2};
 pub use geometry::{ContactId, Edge, Geometry, Side, SupportPolygon, MAX_CONTACTS};
 pub use input::Input;
+pub use loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
 pub use machine::{LoadCell, Machine, Tyres};
+pub use pyramid::{Face, Pyramid};
+pub use transfer::{reactions, reactions_on_ground, ReactionModel, Reactions, Support, WHEELS};

@@ -1,0 +1,540 @@
+//! Load transfer: the normal reaction at every support from the resultant load at the CG.
+//!
+//! Two formulations, both named so a caller chooses knowingly:
+//!
+//! * [`ReactionModel::Paper`] — the paper's eqs 29–33 as intended (NOTES: points **and** CG
+//!   rotated into the global frame, `b = A⁻¹c`): vertical reactions at FR, FL and P, moments
+//!   about G. Horizontal (inertial) loads act only through their vertical component.
+//! * [`ReactionModel::Platform`] — the physically consistent one: reactions normal to the
+//!   support plane, moments about the contact plane, so in-plane loads produce their
+//!   overturning moment `z_G·F`. With a free pivot the rear axle's resultant on the ground sits
+//!   at `y = y_P − h_P·F_y/F_z` (friction used uniformly at all wheels: the axle's free body has
+//!   no moment about its pivot).
+//!
+//! With four wheels on the ground (axle locked or at its stop) the support is statically
+//! indeterminate. We resolve it with tyre compliance: every tyre is a linear vertical spring
+//! of the same stiffness, the chassis is rigid, and a tyre whose spring would go into tension
+//! lifts off (an active-set iteration). A tyre whose contact point sits above the ground plane
+//! (a gap, e.g. the hovering wheel of a twisted axle) only carries load once its spring closes
+//! the gap.
+
+use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
+
+use crate::error::KernelError;
+use crate::geometry::{ContactId, Geometry};
+use crate::loads::Load;
+use crate::machine::Tyres;
+
+/// Which load-transfer formulation to use (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ReactionModel {
+    /// Normal reactions in the support-plane frame; in-plane loads overturn.
+    Platform,
+    /// The paper's eqs 29–33: vertical reactions, global frame, moments about G.
+    Paper,
+}
+
+/// How the rear axle supports the chassis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Support {
+    /// Free oscillating axle: the chassis stands on FR, FL and the pivot P (Phase I).
+    FreePivot,
+    /// Rigid chassis on four tyres: axle locked, or against its stop. `axle_angle_rad` is the
+    /// axle's angle relative to the chassis ([`crate::Input::AxleAngle`] convention).
+    FourWheel {
+        /// Axle angle relative to the chassis, rad.
+        axle_angle_rad: f64,
+    },
+}
+
+/// Wheel order of every per-wheel array: front right, front left, rear right, rear left.
+pub const WHEELS: [ContactId; 4] = [
+    ContactId::FrontRight,
+    ContactId::FrontLeft,
+    ContactId::RearRight,
+    ContactId::RearLeft,
+];
+
+/// Normal reactions of one configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reactions {
+    /// Normal reaction per tyre `[fr, fl, rr, rl]`, N, + pushes the machine up. With a free
+    /// pivot the rear pair is the axle resultant split by its lateral position. A negative
+    /// value means that support would have to pull: the machine is tipping about the
+    /// opposite axis.
+    pub normal_n: [f64; 4],
+    /// Total normal load on the rear axle, N (the pivot reaction in the paper model).
+    pub rear_axle_n: f64,
+    /// Lateral position of the rear axle's resultant on the ground, machine frame, m.
+    pub rear_resultant_y_m: f64,
+    /// Which tyres carry no load (`normal_n ≤ 0`), same order as `normal_n`.
+    pub lifted: [bool; 4],
+    /// False when no non-negative set of reactions balances the load: the machine tips.
+    pub equilibrium: bool,
+}
+
+impl Reactions {
+    /// Reaction of one tyre, N.
+    pub fn wheel_n(&self, id: ContactId) -> Option<f64> {
+        WHEELS.iter().position(|w| *w == id).map(|i| self.normal_n[i])
+    }
+
+    /// Sum of the four, N.
+    pub fn total_n(&self) -> f64 {
+        self.normal_n.iter().sum()
+    }
+
+    /// The least-loaded tyre and its reaction.
+    pub fn min_wheel(&self) -> (ContactId, f64) {
+        let mut best = (WHEELS[0], self.normal_n[0]);
+        for (id, n) in WHEELS.iter().zip(self.normal_n.iter()).skip(1) {
+            if *n < best.1 {
+                best = (*id, *n);
+            }
+        }
+        best
+    }
+}
+
+/// Solves `Σ Nⱼ = r0, Σ yⱼ·Nⱼ = r1, Σ xⱼ·Nⱼ = r2` for three supports at `(xⱼ, yⱼ)`.
+fn solve3(xy: [(f64, f64); 3], r: Vector3<f64>) -> Result<Vector3<f64>, KernelError> {
+    let a = Matrix3::new(
+        1.0, 1.0, 1.0, xy[0].1, xy[1].1, xy[2].1, xy[0].0, xy[1].0, xy[2].0,
+    );
+    let inv = a.try_inverse().ok_or(KernelError::Singular)?;
+    let n = inv * r;
+    if n.iter().all(|v| v.is_finite()) {
+        Ok(n)
+    } else {
+        Err(KernelError::Singular)
+    }
+}
+
+/// Right-hand side of the platform equilibrium for a load at `g` (coordinates in a frame
+/// whose z is the support-plane normal and whose origin lies on that plane):
+/// `[−F_z, −(y_G·F_z − z_G·F_y + M_x), z_G·F_x − x_G·F_z + M_y]`.
+fn platform_rhs(g: &Point3<f64>, load: &Load) -> Vector3<f64> {
+    let (f, m) = (&load.force_n, &load.moment_nm);
+    Vector3::new(
+        -f.z,
+        -(g.y * f.z - g.z * f.y + m.x),
+        g.z * f.x - g.x * f.z + m.y,
+    )
+}
+
+/// Four tyres on a plane with compliance: `points` are the tyre contacts in a frame whose
+/// z = 0 plane is the ground (z > 0 is a gap), `rhs` the equilibrium right-hand side in that
+/// frame, `coords[j] = (x, y)` the moment arms used by the equations.
+fn four_tyres(
+    coords: [(f64, f64); 4],
+    gaps: [f64; 4],
+    k: f64,
+    rhs: Vector3<f64>,
+) -> Result<([f64; 4], bool), KernelError> {
+    let mut active = [false; 4];
+    for j in 0..4 {
+        active[j] = gaps[j] <= 1e-9;
+    }
+    for _ in 0..16 {
+        let count = active.iter().filter(|a| **a).count();
+        if count < 3 {
+            break;
+        }
+        let mut kk = Matrix3::zeros();
+        let mut b = rhs;
+        for j in 0..4 {
+            if active[j] {
+                let v = Vector3::new(1.0, coords[j].1, coords[j].0);
+                kk += v * v.transpose() * k;
+                b += v * (k * gaps[j]);
+            }
+        }
+        let Some(inv) = kk.try_inverse() else { break };
+        let q = inv * b;
+        let mut n = [0.0; 4];
+        let mut deflection = [0.0; 4];
+        for j in 0..4 {
+            deflection[j] = q[0] + q[1] * coords[j].1 + q[2] * coords[j].0 - gaps[j];
+            n[j] = if active[j] { k * deflection[j] } else { 0.0 };
+        }
+        // Remove the most negative active tyre, else add the deepest penetrating one.
+        let mut worst: Option<(usize, f64)> = None;
+        for j in 0..4 {
+            if active[j] && n[j] < -1e-9 && worst.is_none_or(|w| n[j] < w.1) {
+                worst = Some((j, n[j]));
+            }
+        }
+        if let Some((j, _)) = worst {
+            active[j] = false;
+            continue;
+        }
+        let mut deepest: Option<(usize, f64)> = None;
+        for j in 0..4 {
+            if !active[j] && deflection[j] > 1e-12 && deepest.is_none_or(|d| deflection[j] > d.1)
+            {
+                deepest = Some((j, deflection[j]));
+            }
+        }
+        match deepest {
+            Some((j, _)) => active[j] = true,
+            None => return Ok((n, true)),
+        }
+    }
+    // No admissible contact set: the machine tips. Report the rigid three-tyre solution of
+    // the three tyres that are lowest (smallest gap, then most loaded), negative values and
+    // all, so the caller sees which support would have to pull.
+    let mut order = [0usize, 1, 2, 3];
+    order.sort_unstable_by(|a, b| gaps[*a].partial_cmp(&gaps[*b]).unwrap_or(core::cmp::Ordering::Equal));
+    let drop = order[3];
+    let idx: [usize; 3] = {
+        let mut out = [0usize; 3];
+        let mut c = 0;
+        for j in 0..4 {
+            if j != drop {
+                out[c] = j;
+                c += 1;
+            }
+        }
+        out
+    };
+    let sol = solve3([coords[idx[0]], coords[idx[1]], coords[idx[2]]], rhs)?;
+    let mut n = [0.0; 4];
+    for (c, j) in idx.iter().enumerate() {
+        n[*j] = sol[c];
+    }
+    Ok((n, false))
+}
+
+fn finish(normal_n: [f64; 4], rear_resultant_y_m: f64, equilibrium: bool) -> Reactions {
+    let mut lifted = [false; 4];
+    for j in 0..4 {
+        lifted[j] = normal_n[j] <= 0.0;
+    }
+    Reactions {
+        normal_n,
+        rear_axle_n: normal_n[2] + normal_n[3],
+        rear_resultant_y_m,
+        lifted,
+        equilibrium: equilibrium && normal_n.iter().all(|n| *n >= 0.0),
+    }
+}
+
+/// Splits a rear-axle resultant `n` at lateral position `y` between the rear wheels at
+/// `y_rr` and `y_rl` (lever rule). Returns `(rr, rl)`.
+fn split_rear(n: f64, y: f64, y_rr: f64, y_rl: f64) -> (f64, f64) {
+    let rl = n * (y - y_rr) / (y_rl - y_rr);
+    (n - rl, rl)
+}
+
+/// A frame for the ground under four tyre contacts given in the machine frame: the plane
+/// through both rear contacts and the lower front one (the other front contact is then on or
+/// above it). Returns `ground_from_machine` and the origin (on the plane) in machine
+/// coordinates.
+fn ground_frame(pts: &[Point3<f64>; 4]) -> (Rotation3<f64>, Point3<f64>) {
+    let (fr, fl, rr, rl) = (pts[0], pts[1], pts[2], pts[3]);
+    let plane_normal = |front: Point3<f64>| {
+        let n = (rl - rr).cross(&(front - rr));
+        if n.z < 0.0 {
+            -n
+        } else {
+            n
+        }
+    };
+    // Pick the plane that leaves the other front contact on or above it.
+    let n_fr = plane_normal(fr);
+    let other_above = n_fr.dot(&(fl - rr)) >= -1e-12;
+    let n = if other_above { n_fr } else { plane_normal(fl) };
+    let z = n.normalize();
+    let mid_rear = Point3::from((rr.coords + rl.coords) * 0.5);
+    let mid_front = Point3::from((fr.coords + fl.coords) * 0.5);
+    let fwd = mid_front - mid_rear;
+    let x = (fwd - z * fwd.dot(&z)).normalize();
+    let y = z.cross(&x);
+    let machine_from_ground =
+        Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    // Origin: below the rear-axle centre on the plane.
+    let origin = mid_rear;
+    (machine_from_ground.inverse(), origin)
+}
+
+/// Normal reactions of the machine for a load at `cg_m` (machine frame).
+///
+/// `global_from_machine` is only used by [`ReactionModel::Paper`] (its reactions are
+/// vertical); [`ReactionModel::Platform`] needs nothing but the load in the machine frame.
+pub fn reactions(
+    geometry: &Geometry,
+    tyres: &Tyres,
+    cg_m: &Point3<f64>,
+    load: &Load,
+    global_from_machine: &Rotation3<f64>,
+    support: Support,
+    model: ReactionModel,
+) -> Result<Reactions, KernelError> {
+    if !(load.force_n.iter().all(|v| v.is_finite()) && load.moment_nm.iter().all(|v| v.is_finite()))
+    {
+        return Err(KernelError::Singular);
+    }
+    match (support, model) {
+        (Support::FreePivot, ReactionModel::Platform) => {
+            let f = &load.force_n;
+            if !(f.z < -1e-9 * f.norm().max(1.0)) {
+                return Err(KernelError::NoDownforce);
+            }
+            let p = geometry.pivot();
+            let y_r = p.y - geometry.pivot_height_m * f.y / f.z;
+            let (fr, fl) = (geometry.fr(), geometry.fl());
+            let n = solve3(
+                [(fr.x, fr.y), (fl.x, fl.y), (p.x, y_r)],
+                platform_rhs(cg_m, load),
+            )?;
+            let (rr, rl) = split_rear(n[2], y_r, geometry.rr().y, geometry.rl().y);
+            Ok(finish([n[0], n[1], rr, rl], y_r, true))
+        }
+        (Support::FreePivot, ReactionModel::Paper) => {
+            let r = global_from_machine;
+            let g = r * cg_m;
+            let f = r * load.force_n;
+            let m = r * load.moment_nm;
+            if !(f.z < -1e-9 * f.norm().max(1.0)) {
+                return Err(KernelError::NoDownforce);
+            }
+            let q = [r * geometry.fr(), r * geometry.fl(), r * geometry.pivot()];
+            let rel = |p: &Point3<f64>| (p.x - g.x, p.y - g.y);
+            let n = solve3(
+                [rel(&q[0]), rel(&q[1]), rel(&q[2])],
+                Vector3::new(-f.z, -m.x, m.y),
+            )?;
+            // Split the pivot reaction by where P's vertical projection falls between the
+            // rear wheels' projections.
+            let (qrr, qrl) = (r * geometry.rr(), r * geometry.rl());
+            let d = Vector3::new(qrl.x - qrr.x, qrl.y - qrr.y, 0.0);
+            let t = Vector3::new(q[2].x - qrr.x, q[2].y - qrr.y, 0.0).dot(&d) / d.norm_squared();
+            let rl = n[2] * t;
+            let y_res = geometry.rr().y + t * (geometry.rl().y - geometry.rr().y);
+            Ok(finish([n[0], n[1], n[2] - rl, rl], y_res, true))
+        }
+        (Support::FourWheel { axle_angle_rad }, ReactionModel::Platform) => {
+            let (rr, rl) = geometry.rear_contacts_rotated(axle_angle_rad);
+            let pts = [geometry.fr(), geometry.fl(), rr, rl];
+            let (ground_from_machine, origin) = ground_frame(&pts);
+            let to_ground = |p: &Point3<f64>| Point3::from(ground_from_machine * (p - origin));
+            let g = to_ground(cg_m);
+            let load_g = Load {
+                force_n: ground_from_machine * load.force_n,
+                moment_nm: ground_from_machine * load.moment_nm,
+            };
+            if !(load_g.force_n.z < -1e-9 * load_g.force_n.norm().max(1.0)) {
+                return Err(KernelError::NoDownforce);
+            }
+            let mut coords = [(0.0, 0.0); 4];
+            let mut gaps = [0.0; 4];
+            for j in 0..4 {
+                let p = to_ground(&pts[j]);
+                coords[j] = (p.x, p.y);
+                gaps[j] = p.z.max(0.0);
+            }
+            let (n, eq) = four_tyres(
+                coords,
+                gaps,
+                tyres.vertical_stiffness_n_per_m,
+                platform_rhs(&g, &load_g),
+            )?;
+            let rear = n[2] + n[3];
+            let y_res = if rear.abs() > 0.0 {
+                (n[2] * rr.y + n[3] * rl.y) / rear
+            } else {
+                0.0
+            };
+            Ok(finish(n, y_res, eq))
+        }
+        (Support::FourWheel { axle_angle_rad }, ReactionModel::Paper) => {
+            let r = global_from_machine;
+            let g = r * cg_m;
+            let f = r * load.force_n;
+            let m = r * load.moment_nm;
+            if !(f.z < -1e-9 * f.norm().max(1.0)) {
+                return Err(KernelError::NoDownforce);
+            }
+            let (rr, rl) = geometry.rear_contacts_rotated(axle_angle_rad);
+            let pts = [geometry.fr(), geometry.fl(), rr, rl];
+            let mut coords = [(0.0, 0.0); 4];
+            for j in 0..4 {
+                let q = r * pts[j];
+                coords[j] = (q.x - g.x, q.y - g.y);
+            }
+            let (n, eq) = four_tyres(
+                coords,
+                [0.0; 4],
+                tyres.vertical_stiffness_n_per_m,
+                Vector3::new(-f.z, -m.x, m.y),
+            )?;
+            let rear = n[2] + n[3];
+            let y_res = if rear.abs() > 0.0 {
+                (n[2] * rr.y + n[3] * rl.y) / rear
+            } else {
+                0.0
+            };
+            Ok(finish(n, y_res, eq))
+        }
+    }
+}
+
+/// Reactions on a flat ground plane for a machine whose parts are given directly in the
+/// ground frame (z = 0 is the ground, z up): used for the chassis rolled about a tipping axis
+/// relative to the platform (Phase II). `wheels` in [`WHEELS`] order; a wheel above the ground
+/// has a gap. Gaps close through tyre compliance.
+pub fn reactions_on_ground(
+    wheels: &[Point3<f64>; 4],
+    tyres: &Tyres,
+    cg_ground_m: &Point3<f64>,
+    load_ground: &Load,
+) -> Result<Reactions, KernelError> {
+    if !(load_ground.force_n.z < -1e-9 * load_ground.force_n.norm().max(1.0)) {
+        return Err(KernelError::NoDownforce);
+    }
+    let mut coords = [(0.0, 0.0); 4];
+    let mut gaps = [0.0; 4];
+    for j in 0..4 {
+        coords[j] = (wheels[j].x, wheels[j].y);
+        gaps[j] = wheels[j].z.max(0.0);
+    }
+    let (n, eq) = four_tyres(
+        coords,
+        gaps,
+        tyres.vertical_stiffness_n_per_m,
+        platform_rhs(cg_ground_m, load_ground),
+    )?;
+    let rear = n[2] + n[3];
+    let y_res = if rear.abs() > 0.0 {
+        (n[2] * wheels[2].y + n[3] * wheels[3].y) / rear
+    } else {
+        0.0
+    };
+    Ok(finish(n, y_res, eq))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frames::{global_from_machine_platform, Attitude, GRAVITY_MPS2};
+    use crate::loads::resultant_load;
+    use approx::assert_relative_eq;
+
+    const EP1: [f64; 3] = [0.7632, -0.0617, 0.7036];
+
+    fn cg() -> Point3<f64> {
+        Point3::new(EP1[0], EP1[1], EP1[2])
+    }
+
+    fn gravity_load(m: f64, tilt: f64, heading: f64) -> (Load, Rotation3<f64>) {
+        let r = global_from_machine_platform(tilt, heading);
+        let down = r.inverse() * -Vector3::z();
+        (
+            resultant_load(m, &cg(), &down, &Vector3::zeros(), &[]),
+            r,
+        )
+    }
+
+    #[test]
+    fn level_ground_free_pivot_is_the_lever_rule_in_both_models() {
+        let g = Geometry::reference();
+        let (load, r) = gravity_load(2700.0, 0.0, 0.0);
+        for model in [ReactionModel::Platform, ReactionModel::Paper] {
+            let re = reactions(&g, &Tyres::default(), &cg(), &load, &r, Support::FreePivot, model)
+                .unwrap();
+            let w = 2700.0 * GRAVITY_MPS2;
+            assert_relative_eq!(re.total_n(), w, epsilon = 1e-6);
+            assert_relative_eq!(re.rear_axle_n, w * (1.0 - EP1[0] / 1.75), epsilon = 1e-6);
+            // Front lateral split: the moment about x.
+            let front = w * EP1[0] / 1.75;
+            let diff = re.normal_n[1] - re.normal_n[0];
+            assert_relative_eq!(diff * 0.628, w * EP1[1], epsilon = 1e-6);
+            assert_relative_eq!(re.normal_n[0] + re.normal_n[1], front, epsilon = 1e-6);
+            assert!(re.equilibrium);
+        }
+    }
+
+    #[test]
+    fn braking_on_level_ground_transfers_load_forward_only_in_the_platform_model() {
+        let g = Geometry::reference();
+        let r = Rotation3::identity();
+        let load = resultant_load(
+            2700.0,
+            &cg(),
+            &-Vector3::z(),
+            &Vector3::new(-3.0, 0.0, 0.0),
+            &[],
+        );
+        let plat = reactions(&g, &Tyres::default(), &cg(), &load, &r, Support::FreePivot, ReactionModel::Platform).unwrap();
+        let paper = reactions(&g, &Tyres::default(), &cg(), &load, &r, Support::FreePivot, ReactionModel::Paper).unwrap();
+        let w = 2700.0 * GRAVITY_MPS2;
+        // Platform: ΔN_rear = −m·a·z_G / b.
+        assert_relative_eq!(
+            plat.rear_axle_n,
+            w * (1.0 - EP1[0] / 1.75) - 2700.0 * 3.0 * EP1[2] / 1.75,
+            epsilon = 1e-6
+        );
+        assert_relative_eq!(paper.rear_axle_n, w * (1.0 - EP1[0] / 1.75), epsilon = 1e-6);
+    }
+
+    #[test]
+    fn locked_axle_on_level_ground_matches_rigid_statics() {
+        let g = Geometry::reference();
+        let (load, r) = gravity_load(2700.0, 0.0, 0.0);
+        let re = reactions(
+            &g,
+            &Tyres::default(),
+            &cg(),
+            &load,
+            &r,
+            Support::FourWheel { axle_angle_rad: 0.0 },
+            ReactionModel::Platform,
+        )
+        .unwrap();
+        let w = 2700.0 * GRAVITY_MPS2;
+        assert_relative_eq!(re.total_n(), w, epsilon = 1e-6);
+        assert_relative_eq!(re.rear_axle_n, w * (1.0 - EP1[0] / 1.75), epsilon = 1e-6);
+        // Σ y N = y_G W
+        let my: f64 = re.normal_n[0] * -0.628 + re.normal_n[1] * 0.628 + re.normal_n[2] * -0.628
+            + re.normal_n[3] * 0.628;
+        assert_relative_eq!(my, w * EP1[1], epsilon = 1e-6);
+        assert!(re.equilibrium && re.lifted == [false; 4]);
+    }
+
+    #[test]
+    fn locked_axle_lifts_a_wheel_before_it_tips() {
+        let g = Geometry::reference();
+        let heading = 109.74f64.to_radians();
+        let mut first_lift = None;
+        let mut tip = None;
+        for i in 0..900 {
+            let tilt = (i as f64 * 0.05).to_radians();
+            let (load, r) = gravity_load(2700.0, tilt, heading);
+            let re = reactions(&g, &Tyres::default(), &cg(), &load, &r, Support::FourWheel { axle_angle_rad: 0.0 }, ReactionModel::Platform).unwrap();
+            if first_lift.is_none() && re.lifted.iter().any(|l| *l) {
+                first_lift = Some((i, re.min_wheel().0));
+            }
+            if !re.equilibrium {
+                tip = Some(i);
+                break;
+            }
+        }
+        let (lift, wheel) = first_lift.unwrap();
+        assert_eq!(wheel, ContactId::FrontLeft);
+        assert!(tip.unwrap() > lift);
+    }
+
+    #[test]
+    fn attitude_and_platform_pose_give_the_same_platform_reactions() {
+        let g = Geometry::reference();
+        let (tilt, heading) = (0.3, 2.0);
+        let (load, _) = gravity_load(3000.0, tilt, heading);
+        let att = Attitude::from_platform(tilt, heading);
+        let load2 = resultant_load(3000.0, &cg(), &att.down_in_machine(), &Vector3::zeros(), &[]);
+        let a = reactions(&g, &Tyres::default(), &cg(), &load, &Rotation3::identity(), Support::FreePivot, ReactionModel::Platform).unwrap();
+        let b = reactions(&g, &Tyres::default(), &cg(), &load2, &att.global_from_machine(), Support::FreePivot, ReactionModel::Platform).unwrap();
+        for j in 0..4 {
+            assert_relative_eq!(a.normal_n[j], b.normal_n[j], epsilon = 1e-6);
+        }
+    }
+}

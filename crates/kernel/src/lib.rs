@@ -13,6 +13,7 @@ mod input;
 mod loads;
 mod machine;
 mod pyramid;
+mod rear_axle;
 mod transfer;
 
 pub use cg::{cg_from_dual_weighing, BoomModel, MassModel, MassState, TiltedWeighing, WheelLoads};
@@ -23,4 +24,7 @@ pub use input::Input;
 pub use loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
 pub use machine::{LoadCell, Machine, Tyres};
 pub use pyramid::{Face, Pyramid};
+pub use rear_axle::{
+    compensate, delta_at_stop, table5_paper_convention, AxleMode, Compensation, Phase, Table5Row,
+};
 pub use transfer::{reactions, reactions_on_ground, ReactionModel, Reactions, Support, WHEELS};

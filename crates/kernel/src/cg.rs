@@ -84,7 +84,11 @@ pub struct MassState {
 impl MassState {
     /// A mass state from a given CG and mass (a `--cg`/`--mass` override): inertia of a solid
     /// whose radius of gyration is `gyration_m` about every axis.
-    pub fn point(mass_kg: f64, cg_m: Point3<f64>, gyration_m: f64) -> Result<MassState, KernelError> {
+    pub fn point(
+        mass_kg: f64,
+        cg_m: Point3<f64>,
+        gyration_m: f64,
+    ) -> Result<MassState, KernelError> {
         check_param(mass_kg, 1.0, 1.0e6, Field::Mass)?;
         for c in cg_m.coords.iter() {
             check_param(*c, -50.0, 50.0, Field::Cg)?;
@@ -130,7 +134,11 @@ impl BoomModel {
 
     /// Boom tip (attachment pin) at a measured angle and extension.
     pub fn tip(&self, measured_rad: f64, extension_m: f64) -> Point3<f64> {
-        self.point(measured_rad, self.tip_along_m + extension_m, self.tip_normal_m)
+        self.point(
+            measured_rad,
+            self.tip_along_m + extension_m,
+            self.tip_normal_m,
+        )
     }
 }
 
@@ -143,7 +151,12 @@ impl MassModel {
         check_param(b.moving_mass_kg, 0.0, 1.0e6, Field::Mass)?;
         check_param(self.max_payload_kg, 0.0, 1.0e6, Field::Mass)?;
         check_param(self.chassis_gyration_m, 0.0, 20.0, Field::Mass)?;
-        for c in self.chassis_cg_m.coords.iter().chain(b.pivot_m.coords.iter()) {
+        for c in self
+            .chassis_cg_m
+            .coords
+            .iter()
+            .chain(b.pivot_m.coords.iter())
+        {
             check_param(*c, -50.0, 50.0, Field::Cg)?;
         }
         for v in [
@@ -189,7 +202,12 @@ impl MassModel {
             b.max_angle_rad + tol_angle,
             Input::BoomAngle,
         )?;
-        check_input(extension_m, -0.05, b.max_extension_m + 0.05, Input::BoomExtension)?;
+        check_input(
+            extension_m,
+            -0.05,
+            b.max_extension_m + 0.05,
+            Input::BoomExtension,
+        )?;
         check_input(payload_kg, 0.0, self.max_payload_kg * 1.5, Input::Payload)?;
 
         let base = b.point(boom_angle_rad, b.base_cg_along_m, b.base_cg_normal_m);

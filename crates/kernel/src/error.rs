@@ -142,7 +142,10 @@ impl fmt::Display for KernelError {
             KernelError::TimeWentBackwards {
                 previous_ns,
                 now_ns,
-            } => write!(f, "sample time went backwards: {now_ns} ns after {previous_ns} ns"),
+            } => write!(
+                f,
+                "sample time went backwards: {now_ns} ns after {previous_ns} ns"
+            ),
         }
     }
 }

@@ -58,9 +58,8 @@ pub fn rot_axis(axis: &Vector3<f64>, angle_rad: f64) -> Option<Rotation3<f64>> {
     }
     let k = axis / n;
     let kx = k.cross_matrix();
-    let m = Matrix3::identity()
-        + kx * libm::sin(angle_rad)
-        + kx * kx * (1.0 - libm::cos(angle_rad));
+    let m =
+        Matrix3::identity() + kx * libm::sin(angle_rad) + kx * kx * (1.0 - libm::cos(angle_rad));
     Some(Rotation3::from_matrix_unchecked(m))
 }
 
@@ -138,17 +137,7 @@ mod tests {
         assert_orthonormal(&r);
         let (sa, ca, sb, cb) = (a.sin(), a.cos(), b.sin(), b.cos());
         // A13 with the (3,1) sign corrected.
-        let a13 = Matrix3::new(
-            ca * cb,
-            -sb * ca,
-            sa,
-            sb,
-            cb,
-            0.0,
-            -sa * cb,
-            sb * sa,
-            ca,
-        );
+        let a13 = Matrix3::new(ca * cb, -sb * ca, sa, sb, cb, 0.0, -sa * cb, sb * sa, ca);
         assert_relative_eq!(*r.matrix(), a13, epsilon = 1e-12);
         // R_n(β)·R_y(α) with n = (sin α, 0, cos α) is the same rotation.
         let n = Vector3::new(sa, 0.0, ca);

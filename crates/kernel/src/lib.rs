@@ -9,17 +9,20 @@ mod cg;
 mod error;
 pub mod frames;
 mod geometry;
+mod indices;
 mod input;
 mod loads;
 mod machine;
 mod pyramid;
 mod rear_axle;
+mod tilt;
 mod transfer;
 
 pub use cg::{cg_from_dual_weighing, BoomModel, MassModel, MassState, TiltedWeighing, WheelLoads};
 pub use error::{Field, KernelError};
 pub use frames::{Attitude, GRAVITY_MPS2};
 pub use geometry::{ContactId, Edge, Geometry, Side, SupportPolygon, MAX_CONTACTS};
+pub use indices::{critical_roll_rate, lltr, ltr, ssf, stability_index, Indices};
 pub use input::Input;
 pub use loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
 pub use machine::{LoadCell, Machine, Tyres};
@@ -27,4 +30,5 @@ pub use pyramid::{Face, Pyramid};
 pub use rear_axle::{
     compensate, delta_at_stop, table5_paper_convention, AxleMode, Compensation, Phase, Table5Row,
 };
+pub use tilt::{phase_ii_reactions, tilt_limit, Lifting, TiltLimit};
 pub use transfer::{reactions, reactions_on_ground, ReactionModel, Reactions, Support, WHEELS};

@@ -17,8 +17,18 @@ pub struct Tyres {
 impl Tyres {
     /// Checks the values.
     pub fn validate(&self) -> Result<(), KernelError> {
-        check_param(self.vertical_stiffness_n_per_m, 1.0e3, 1.0e9, Field::TyreStiffness)?;
-        check_param(self.vertical_damping_n_s_per_m, 0.0, 1.0e8, Field::TyreStiffness)
+        check_param(
+            self.vertical_stiffness_n_per_m,
+            1.0e3,
+            1.0e9,
+            Field::TyreStiffness,
+        )?;
+        check_param(
+            self.vertical_damping_n_s_per_m,
+            0.0,
+            1.0e8,
+            Field::TyreStiffness,
+        )
     }
 }
 

@@ -65,7 +65,11 @@ fn face_for_edge(
         return Err(KernelError::Singular);
     }
     // Orient n towards the interior (the polygon's centroid lies on the inner side).
-    let s = if n.dot(&(centroid - g)) >= 0.0 { 1.0 } else { -1.0 };
+    let s = if n.dot(&(centroid - g)) >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    };
     let plane_angle = libm::asin((s * f.dot(&n) / (f_norm * n_norm)).clamp(-1.0, 1.0));
 
     let a_hat = (edge.b.1 - edge.a.1).normalize();
@@ -94,7 +98,11 @@ fn face_for_edge(
 
 impl Pyramid {
     /// Builds the pyramid of `polygon` with apex at the CG `cg_m` under `load`.
-    pub fn new(polygon: &SupportPolygon, cg_m: &Point3<f64>, load: &Load) -> Result<Pyramid, KernelError> {
+    pub fn new(
+        polygon: &SupportPolygon,
+        cg_m: &Point3<f64>,
+        load: &Load,
+    ) -> Result<Pyramid, KernelError> {
         let f = load.force_n;
         if !(f.iter().all(|v| v.is_finite()) && load.moment_nm.iter().all(|v| v.is_finite())) {
             return Err(KernelError::Singular);
@@ -227,6 +235,10 @@ mod tests {
         let mut limit = plain;
         limit.moment_nm = Vector3::new(0.0, w * (1.75 - 1.2), 0.0);
         let c = Pyramid::new(&g.free_pivot_triangle(), &cg, &limit).unwrap();
-        assert_abs_diff_eq!(c.side(Side::Front).unwrap().force_angle_rad, 0.0, epsilon = 1e-9);
+        assert_abs_diff_eq!(
+            c.side(Side::Front).unwrap().force_angle_rad,
+            0.0,
+            epsilon = 1e-9
+        );
     }
 }

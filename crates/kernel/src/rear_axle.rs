@@ -90,9 +90,13 @@ pub fn compensate(geometry: &Geometry, side: Side, delta_rad: f64) -> Compensati
     let p = geometry.pivot();
     let r = rot_axis(&v1_axis(geometry, side), delta_rad).unwrap_or_else(Rotation3::identity);
     // The rear wheel that the roll lifts: the one opposite the tipping side.
-    let lifted0 = if side == Side::Left { geometry.rr() } else { geometry.rl() };
+    let lifted0 = if side == Side::Left {
+        geometry.rr()
+    } else {
+        geometry.rl()
+    };
     let v = lifted0 - p; // (0, y, z)
-    // z of p + r·R_x(φ)·v = 0, with R_x(φ)·v = (0, y c − z s, y s + z c).
+                         // z of p + r·R_x(φ)·v = 0, with R_x(φ)·v = (0, y c − z s, y s + z c).
     let (r21, r22) = (r[(2, 1)], r[(2, 2)]);
     // z = p.z + r21 (y c − z s) + r22 (y s + z c) = p.z + c (r21 y + r22 z) + s (r22 y − r21 z)
     let a = r21 * v.y + r22 * v.z;
@@ -102,7 +106,11 @@ pub fn compensate(geometry: &Geometry, side: Side, delta_rad: f64) -> Compensati
     let base = libm::atan2(b, a);
     let d = libm::acos((c / rho).clamp(-1.0, 1.0));
     let (phi1, phi2) = (wrap(base + d), wrap(base - d));
-    let phi = if libm::fabs(phi1) <= libm::fabs(phi2) { phi1 } else { phi2 };
+    let phi = if libm::fabs(phi1) <= libm::fabs(phi2) {
+        phi1
+    } else {
+        phi2
+    };
     let rx = rot_x(phi);
     let rr = p + r * (rx * (geometry.rr() - p));
     let rl = p + r * (rx * (geometry.rl() - p));
@@ -244,17 +252,34 @@ mod tests {
         for side in [Side::Right, Side::Left] {
             for k in 1..=10 {
                 let c = compensate(&g, side, (k as f64).to_radians());
-                let (grounded, other) = if side == Side::Right { (c.rl_m, c.rr_m) } else { (c.rr_m, c.rl_m) };
+                let (grounded, other) = if side == Side::Right {
+                    (c.rl_m, c.rr_m)
+                } else {
+                    (c.rr_m, c.rl_m)
+                };
                 assert_abs_diff_eq!(grounded.z, 0.0, epsilon = 1e-12);
                 // The other rear wheel hovers slightly: the non-collinearity.
-                assert!(other.z > 0.0 && other.z < 0.02, "{side:?} δ={k}: {}", other.z);
+                assert!(
+                    other.z > 0.0 && other.z < 0.02,
+                    "{side:?} δ={k}: {}",
+                    other.z
+                );
                 // FR (right tip) stays put: it is on V1.
                 let fr = c.to_ground(&g, &g.fr());
                 if side == Side::Right {
                     assert_abs_diff_eq!((fr - g.fr()).norm(), 0.0, epsilon = 1e-12);
                 }
                 // Lateral shifts of a few mm only.
-                assert!((grounded.y - if side == Side::Right { g.rl().y } else { g.rr().y }).abs() < 0.01);
+                assert!(
+                    (grounded.y
+                        - if side == Side::Right {
+                            g.rl().y
+                        } else {
+                            g.rr().y
+                        })
+                    .abs()
+                        < 0.01
+                );
             }
         }
     }
@@ -262,11 +287,17 @@ mod tests {
     #[test]
     fn physical_compensation_matches_the_notes_and_mirrors() {
         let g = Geometry::reference();
-        let phi1 = compensate(&g, Side::Right, 1f64.to_radians()).phi_rad.to_degrees();
-        let phi10 = compensate(&g, Side::Right, 10f64.to_radians()).phi_rad.to_degrees();
+        let phi1 = compensate(&g, Side::Right, 1f64.to_radians())
+            .phi_rad
+            .to_degrees();
+        let phi10 = compensate(&g, Side::Right, 10f64.to_radians())
+            .phi_rad
+            .to_degrees();
         assert_abs_diff_eq!(phi1, -0.90, epsilon = 0.01);
         assert_abs_diff_eq!(phi10, -9.19, epsilon = 0.01);
-        let left = compensate(&g, Side::Left, 10f64.to_radians()).phi_rad.to_degrees();
+        let left = compensate(&g, Side::Left, 10f64.to_radians())
+            .phi_rad
+            .to_degrees();
         assert_abs_diff_eq!(left, 9.19, epsilon = 0.01);
         let d = delta_at_stop(&g, Side::Right).to_degrees();
         assert!((7.4..8.2).contains(&d), "δ at stop {d}");

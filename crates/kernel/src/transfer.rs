@@ -76,7 +76,10 @@ pub struct Reactions {
 impl Reactions {
     /// Reaction of one tyre, N.
     pub fn wheel_n(&self, id: ContactId) -> Option<f64> {
-        WHEELS.iter().position(|w| *w == id).map(|i| self.normal_n[i])
+        WHEELS
+            .iter()
+            .position(|w| *w == id)
+            .map(|i| self.normal_n[i])
     }
 
     /// Sum of the four, N.
@@ -131,9 +134,12 @@ fn four_tyres(
     k: f64,
     rhs: Vector3<f64>,
 ) -> Result<([f64; 4], bool), KernelError> {
+    // Start from the tyres touching the ground; at least the three lowest.
+    let mut order = [0usize, 1, 2, 3];
+    order.sort_unstable_by(|a, b| gaps[*a].total_cmp(&gaps[*b]));
     let mut active = [false; 4];
-    for j in 0..4 {
-        active[j] = gaps[j] <= 1e-9;
+    for (rank, j) in order.iter().enumerate() {
+        active[*j] = rank < 3 || gaps[*j] <= 1e-9;
     }
     for _ in 0..16 {
         let count = active.iter().filter(|a| **a).count();
@@ -170,8 +176,7 @@ fn four_tyres(
         }
         let mut deepest: Option<(usize, f64)> = None;
         for j in 0..4 {
-            if !active[j] && deflection[j] > 1e-12 && deepest.is_none_or(|d| deflection[j] > d.1)
-            {
+            if !active[j] && deflection[j] > 1e-12 && deepest.is_none_or(|d| deflection[j] > d.1) {
                 deepest = Some((j, deflection[j]));
             }
         }
@@ -183,8 +188,6 @@ fn four_tyres(
     // No admissible contact set: the machine tips. Report the rigid three-tyre solution of
     // the three tyres that are lowest (smallest gap, then most loaded), negative values and
     // all, so the caller sees which support would have to pull.
-    let mut order = [0usize, 1, 2, 3];
-    order.sort_unstable_by(|a, b| gaps[*a].partial_cmp(&gaps[*b]).unwrap_or(core::cmp::Ordering::Equal));
     let drop = order[3];
     let idx: [usize; 3] = {
         let mut out = [0usize; 3];
@@ -250,8 +253,7 @@ fn ground_frame(pts: &[Point3<f64>; 4]) -> (Rotation3<f64>, Point3<f64>) {
     let fwd = mid_front - mid_rear;
     let x = (fwd - z * fwd.dot(&z)).normalize();
     let y = z.cross(&x);
-    let machine_from_ground =
-        Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    let machine_from_ground = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
     // Origin: below the rear-axle centre on the plane.
     let origin = mid_rear;
     (machine_from_ground.inverse(), origin)
@@ -429,10 +431,7 @@ mod tests {
     fn gravity_load(m: f64, tilt: f64, heading: f64) -> (Load, Rotation3<f64>) {
         let r = global_from_machine_platform(tilt, heading);
         let down = r.inverse() * -Vector3::z();
-        (
-            resultant_load(m, &cg(), &down, &Vector3::zeros(), &[]),
-            r,
-        )
+        (resultant_load(m, &cg(), &down, &Vector3::zeros(), &[]), r)
     }
 
     #[test]
@@ -440,8 +439,16 @@ mod tests {
         let g = Geometry::reference();
         let (load, r) = gravity_load(2700.0, 0.0, 0.0);
         for model in [ReactionModel::Platform, ReactionModel::Paper] {
-            let re = reactions(&g, &Tyres::default(), &cg(), &load, &r, Support::FreePivot, model)
-                .unwrap();
+            let re = reactions(
+                &g,
+                &Tyres::default(),
+                &cg(),
+                &load,
+                &r,
+                Support::FreePivot,
+                model,
+            )
+            .unwrap();
             let w = 2700.0 * GRAVITY_MPS2;
             assert_relative_eq!(re.total_n(), w, epsilon = 1e-6);
             assert_relative_eq!(re.rear_axle_n, w * (1.0 - EP1[0] / 1.75), epsilon = 1e-6);
@@ -465,8 +472,26 @@ mod tests {
             &Vector3::new(-3.0, 0.0, 0.0),
             &[],
         );
-        let plat = reactions(&g, &Tyres::default(), &cg(), &load, &r, Support::FreePivot, ReactionModel::Platform).unwrap();
-        let paper = reactions(&g, &Tyres::default(), &cg(), &load, &r, Support::FreePivot, ReactionModel::Paper).unwrap();
+        let plat = reactions(
+            &g,
+            &Tyres::default(),
+            &cg(),
+            &load,
+            &r,
+            Support::FreePivot,
+            ReactionModel::Platform,
+        )
+        .unwrap();
+        let paper = reactions(
+            &g,
+            &Tyres::default(),
+            &cg(),
+            &load,
+            &r,
+            Support::FreePivot,
+            ReactionModel::Paper,
+        )
+        .unwrap();
         let w = 2700.0 * GRAVITY_MPS2;
         // Platform: ΔN_rear = −m·a·z_G / b.
         assert_relative_eq!(
@@ -487,7 +512,9 @@ mod tests {
             &cg(),
             &load,
             &r,
-            Support::FourWheel { axle_angle_rad: 0.0 },
+            Support::FourWheel {
+                axle_angle_rad: 0.0,
+            },
             ReactionModel::Platform,
         )
         .unwrap();
@@ -495,7 +522,9 @@ mod tests {
         assert_relative_eq!(re.total_n(), w, epsilon = 1e-6);
         assert_relative_eq!(re.rear_axle_n, w * (1.0 - EP1[0] / 1.75), epsilon = 1e-6);
         // Σ y N = y_G W
-        let my: f64 = re.normal_n[0] * -0.628 + re.normal_n[1] * 0.628 + re.normal_n[2] * -0.628
+        let my: f64 = re.normal_n[0] * -0.628
+            + re.normal_n[1] * 0.628
+            + re.normal_n[2] * -0.628
             + re.normal_n[3] * 0.628;
         assert_relative_eq!(my, w * EP1[1], epsilon = 1e-6);
         assert!(re.equilibrium && re.lifted == [false; 4]);
@@ -510,7 +539,18 @@ mod tests {
         for i in 0..900 {
             let tilt = (i as f64 * 0.05).to_radians();
             let (load, r) = gravity_load(2700.0, tilt, heading);
-            let re = reactions(&g, &Tyres::default(), &cg(), &load, &r, Support::FourWheel { axle_angle_rad: 0.0 }, ReactionModel::Platform).unwrap();
+            let re = reactions(
+                &g,
+                &Tyres::default(),
+                &cg(),
+                &load,
+                &r,
+                Support::FourWheel {
+                    axle_angle_rad: 0.0,
+                },
+                ReactionModel::Platform,
+            )
+            .unwrap();
             if first_lift.is_none() && re.lifted.iter().any(|l| *l) {
                 first_lift = Some((i, re.min_wheel().0));
             }
@@ -530,9 +570,33 @@ mod tests {
         let (tilt, heading) = (0.3, 2.0);
         let (load, _) = gravity_load(3000.0, tilt, heading);
         let att = Attitude::from_platform(tilt, heading);
-        let load2 = resultant_load(3000.0, &cg(), &att.down_in_machine(), &Vector3::zeros(), &[]);
-        let a = reactions(&g, &Tyres::default(), &cg(), &load, &Rotation3::identity(), Support::FreePivot, ReactionModel::Platform).unwrap();
-        let b = reactions(&g, &Tyres::default(), &cg(), &load2, &att.global_from_machine(), Support::FreePivot, ReactionModel::Platform).unwrap();
+        let load2 = resultant_load(
+            3000.0,
+            &cg(),
+            &att.down_in_machine(),
+            &Vector3::zeros(),
+            &[],
+        );
+        let a = reactions(
+            &g,
+            &Tyres::default(),
+            &cg(),
+            &load,
+            &Rotation3::identity(),
+            Support::FreePivot,
+            ReactionModel::Platform,
+        )
+        .unwrap();
+        let b = reactions(
+            &g,
+            &Tyres::default(),
+            &cg(),
+            &load2,
+            &att.global_from_machine(),
+            Support::FreePivot,
+            ReactionModel::Platform,
+        )
+        .unwrap();
         for j in 0..4 {
             assert_relative_eq!(a.normal_n[j], b.normal_n[j], epsilon = 1e-6);
         }

@@ -13,6 +13,7 @@ mod indices;
 mod input;
 mod loads;
 mod machine;
+mod monitor;
 mod pyramid;
 mod rear_axle;
 mod tilt;
@@ -26,6 +27,7 @@ pub use indices::{critical_roll_rate, lltr, ltr, ssf, stability_index, Indices};
 pub use input::Input;
 pub use loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
 pub use machine::{LoadCell, Machine, Tyres};
+pub use monitor::{Assessment, LoadCellCheck, Monitor, MonitorConfig, Nominal, Sample, SideMargin};
 pub use pyramid::{Face, Pyramid};
 pub use rear_axle::{
     compensate, delta_at_stop, table5_paper_convention, AxleMode, Compensation, Phase, Table5Row,

@@ -1,0 +1,863 @@
+//! One entry point per cycle: [`Monitor::step`] turns a [`Sample`] of measured inputs into an
+//! [`Assessment`]: mass and CG, loads, reactions, the stability pyramid of the current
+//! rear-axle phase, every margin, the indices, and the load-cell cross-check.
+//!
+//! The measured rear-axle load is used as an EN 15000 LLMI uses it: the frontal margin is
+//! also computed from it directly (`front_margin_from_load_cell_rad`), and its residual
+//! against the predicted rear reaction either estimates an unknown payload or, when the
+//! payload is known, flags a model mismatch (wrong attachment, wrong machine file).
+//!
+//! Same inputs, same outputs, bit for bit: time is passed in, nothing is read from the world.
+
+use nalgebra::{Point3, Vector3};
+
+use crate::cg::MassState;
+use crate::error::{check_input, check_param, Field, KernelError};
+use crate::frames::Attitude;
+use crate::geometry::{ContactId, Side, SupportPolygon, MAX_CONTACTS};
+use crate::indices::{critical_roll_rate, lltr, ltr, ssf, stability_index, Indices};
+use crate::loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
+use crate::machine::Machine;
+use crate::pyramid::Pyramid;
+use crate::rear_axle::{AxleMode, Phase};
+use crate::transfer::{reactions, ReactionModel, Reactions, Support, WHEELS};
+use crate::Input;
+
+/// One cycle's measured inputs (SI, machine frame; see [`crate::frames`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Sample time, ns since an arbitrary epoch; must not decrease.
+    pub t_ns: u64,
+    /// Chassis attitude from the inclinometer.
+    pub attitude: Attitude,
+    /// Roll rate about machine +x, rad/s.
+    pub roll_rate_rad_s: f64,
+    /// Pitch rate about machine +y, rad/s.
+    pub pitch_rate_rad_s: f64,
+    /// Vehicle acceleration, machine frame, gravity removed, m/s².
+    pub accel_mps2: Vector3<f64>,
+    /// Boom angle as the sensor reports it, rad.
+    pub boom_angle_rad: f64,
+    /// Telescopic extension, m.
+    pub boom_extension_m: f64,
+    /// Payload, kg; `None` when not measured (then estimated from the load cell).
+    pub payload_kg: Option<f64>,
+    /// Rear-axle load-cell reading, N; `None` when the machine has no cell.
+    pub rear_axle_load_n: Option<f64>,
+    /// Rear-axle angle relative to the chassis, rad ([`Input::AxleAngle`]); `None` when the
+    /// machine has no such sensor (then the phase is inferred from the reactions).
+    pub axle_angle_rad: Option<f64>,
+    /// Functional inertial loads of moving masses; the first `functional_len` are used.
+    pub functional: [FunctionalLoad; MAX_FUNCTIONAL_LOADS],
+    /// How many entries of `functional` are in use.
+    pub functional_len: usize,
+}
+
+impl Sample {
+    /// A machine at rest at `attitude` with the given boom and payload, no other inputs.
+    pub fn at_rest(
+        t_ns: u64,
+        attitude: Attitude,
+        boom_angle_rad: f64,
+        boom_extension_m: f64,
+        payload_kg: f64,
+    ) -> Sample {
+        Sample {
+            t_ns,
+            attitude,
+            roll_rate_rad_s: 0.0,
+            pitch_rate_rad_s: 0.0,
+            accel_mps2: Vector3::zeros(),
+            boom_angle_rad,
+            boom_extension_m,
+            payload_kg: Some(payload_kg),
+            rear_axle_load_n: None,
+            axle_angle_rad: None,
+            functional: [FunctionalLoad {
+                mass_kg: 0.0,
+                position_m: Point3::origin(),
+                accel_rel_mps2: Vector3::zeros(),
+            }; MAX_FUNCTIONAL_LOADS],
+            functional_len: 0,
+        }
+    }
+
+    /// The functional loads in use.
+    pub fn functional(&self) -> &[FunctionalLoad] {
+        &self.functional[..self.functional_len.min(MAX_FUNCTIONAL_LOADS)]
+    }
+}
+
+/// Reference values for the normalised margin of eq 18:
+/// `ᾱ = θ·|F| / (θ_nom·|F_nom|)`, per side.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Nominal {
+    /// Nominal plane-angle margin per side `[front, rear, left, right]`, rad.
+    pub margin_rad: [f64; 4],
+    /// Nominal resultant force (the unladen machine's weight), N.
+    pub force_n: f64,
+}
+
+/// Monitor configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MonitorConfig {
+    /// How the rear axle is fitted.
+    pub axle: AxleMode,
+    /// Load-transfer formulation.
+    pub model: ReactionModel,
+    /// Normalisation of margins.
+    pub nominal: Nominal,
+    /// Axle angle within this of the stop counts as "at the stop", rad.
+    pub stop_band_rad: f64,
+    /// A load-cell residual larger than this flags a model mismatch, N (rear-axle reaction).
+    pub mismatch_tolerance_n: f64,
+    /// Largest accepted |pitch| and |roll|, rad.
+    pub max_attitude_rad: f64,
+    /// Largest accepted |angular rate|, rad/s.
+    pub max_rate_rad_s: f64,
+    /// Largest accepted |acceleration| component, m/s².
+    pub max_accel_mps2: f64,
+    /// Accepted load-cell reading range, N.
+    pub load_cell_range_n: (f64, f64),
+}
+
+impl MonitorConfig {
+    /// Defaults for `machine`: nominal margins of the unladen machine on level ground with the
+    /// boom at its lowest angle and retracted (front/left/right from the support of `axle`,
+    /// rear from the four-wheel rectangle).
+    pub fn for_machine(
+        machine: &Machine,
+        axle: AxleMode,
+        model: ReactionModel,
+    ) -> Result<MonitorConfig, KernelError> {
+        machine.validate()?;
+        let b = &machine.mass.boom;
+        let state = machine.mass.state(b.min_angle_rad, 0.0, 0.0)?;
+        let load = Load::gravity(state.mass_kg, &-Vector3::z());
+        let tri = Pyramid::new(&machine.geometry.free_pivot_triangle(), &state.cg_m, &load)?;
+        let rect = Pyramid::new(
+            &machine.geometry.four_wheel_polygon(0.0),
+            &state.cg_m,
+            &load,
+        )?;
+        let own = if axle == AxleMode::Locked {
+            &rect
+        } else {
+            &tri
+        };
+        let mut margin_rad = [0.0; 4];
+        for side in Side::ALL {
+            let face = own.side(side).or_else(|| rect.side(side));
+            margin_rad[side.index()] = face.map_or(0.5, |f| f.plane_angle_rad.max(0.05));
+        }
+        Ok(MonitorConfig {
+            axle,
+            model,
+            nominal: Nominal {
+                margin_rad,
+                force_n: state.weight_n(),
+            },
+            stop_band_rad: 0.5f64.to_radians(),
+            mismatch_tolerance_n: 0.05 * state.weight_n(),
+            max_attitude_rad: 60f64.to_radians(),
+            max_rate_rad_s: 10.0,
+            max_accel_mps2: 50.0,
+            load_cell_range_n: (-1.0e5, 1.0e6),
+        })
+    }
+
+    /// Checks the values.
+    pub fn validate(&self) -> Result<(), KernelError> {
+        for m in self.nominal.margin_rad {
+            check_param(m, 1e-3, 1.6, Field::NominalMargin)?;
+        }
+        check_param(self.nominal.force_n, 1.0, 1e8, Field::NominalMargin)?;
+        check_param(self.stop_band_rad, 0.0, 0.2, Field::Threshold)?;
+        check_param(self.mismatch_tolerance_n, 0.0, 1e8, Field::Threshold)?;
+        check_param(self.max_attitude_rad, 0.0, 1.6, Field::Threshold)?;
+        check_param(self.max_rate_rad_s, 0.0, 100.0, Field::Threshold)?;
+        check_param(self.max_accel_mps2, 0.0, 1000.0, Field::Threshold)?;
+        check_param(
+            self.load_cell_range_n.0,
+            -1e9,
+            self.load_cell_range_n.1,
+            Field::LoadCell,
+        )?;
+        check_param(
+            self.load_cell_range_n.1,
+            self.load_cell_range_n.0,
+            1e9,
+            Field::LoadCell,
+        )
+    }
+}
+
+/// Margins of one side of the machine.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SideMargin {
+    /// Whether the current support polygon has an edge on this side.
+    pub present: bool,
+    /// Plane-angle margin, rad, + stable (the Table 3/4 measure).
+    pub plane_angle_rad: f64,
+    /// Force-angle margin, rad, + stable.
+    pub force_angle_rad: f64,
+    /// Normalised margin (eq 18), 1 = nominal.
+    pub normalised: f64,
+    /// The edge's end points.
+    pub ends: (ContactId, ContactId),
+}
+
+/// The load-cell cross-check.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoadCellCheck {
+    /// Reading, N.
+    pub measured_n: f64,
+    /// Reading the model predicts for the assessed configuration, N.
+    pub predicted_n: f64,
+    /// Rear-axle reaction implied by the reading minus the predicted one, N.
+    pub residual_n: f64,
+    /// Frontal margin computed from the measured rear-axle load alone, rad: the angle,
+    /// in the machine's x–z plane, between the force line through the CG and the line from
+    /// the CG to the front axle, with the force's ground point taken from the measured
+    /// front/rear split.
+    pub front_margin_from_load_cell_rad: f64,
+    /// Payload estimated from the reading, kg (when the sample's payload was `None`).
+    pub payload_estimate_kg: Option<f64>,
+    /// |residual| exceeds the configured tolerance with a measured payload.
+    pub mismatch: bool,
+}
+
+/// Everything one cycle decides.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Assessment {
+    /// Sample time, ns.
+    pub t_ns: u64,
+    /// Mass, CG and inertia used.
+    pub mass: MassState,
+    /// Payload used, kg (measured or estimated).
+    pub payload_kg: f64,
+    /// Resultant load at the CG, machine frame.
+    pub load: Load,
+    /// Reactions per tyre.
+    pub reactions: Reactions,
+    /// Rear-axle phase.
+    pub phase: Phase,
+    /// The support used.
+    pub support: Support,
+    /// Support polygon of the pyramid.
+    pub polygon: SupportPolygon,
+    /// The stability pyramid.
+    pub pyramid: Pyramid,
+    /// Margins per side, `[front, rear, left, right]`.
+    pub sides: [SideMargin; 4],
+    /// Side with the smallest plane-angle margin.
+    pub critical: Side,
+    /// That margin, rad.
+    pub min_margin_rad: f64,
+    /// Smallest normalised margin over the present sides.
+    pub min_normalised: f64,
+    /// Indices.
+    pub indices: Indices,
+    /// Load-cell cross-check, when the sample had a reading.
+    pub load_cell: Option<LoadCellCheck>,
+}
+
+impl Assessment {
+    /// Margins of one side.
+    pub fn side(&self, side: Side) -> &SideMargin {
+        &self.sides[side.index()]
+    }
+}
+
+/// The stability monitor of one machine.
+#[derive(Clone, Copy, Debug)]
+pub struct Monitor {
+    machine: Machine,
+    config: MonitorConfig,
+    last_t_ns: Option<u64>,
+}
+
+impl Monitor {
+    /// A monitor for `machine`; validates both.
+    pub fn new(machine: Machine, config: MonitorConfig) -> Result<Monitor, KernelError> {
+        machine.validate()?;
+        config.validate()?;
+        Ok(Monitor {
+            machine,
+            config,
+            last_t_ns: None,
+        })
+    }
+
+    /// The machine.
+    pub fn machine(&self) -> &Machine {
+        &self.machine
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MonitorConfig {
+        &self.config
+    }
+
+    fn check(&self, s: &Sample) -> Result<(), KernelError> {
+        let c = &self.config;
+        check_input(
+            s.attitude.pitch_rad,
+            -c.max_attitude_rad,
+            c.max_attitude_rad,
+            Input::Pitch,
+        )?;
+        check_input(
+            s.attitude.roll_rad,
+            -c.max_attitude_rad,
+            c.max_attitude_rad,
+            Input::Roll,
+        )?;
+        check_input(
+            s.roll_rate_rad_s,
+            -c.max_rate_rad_s,
+            c.max_rate_rad_s,
+            Input::RollRate,
+        )?;
+        check_input(
+            s.pitch_rate_rad_s,
+            -c.max_rate_rad_s,
+            c.max_rate_rad_s,
+            Input::PitchRate,
+        )?;
+        let a = c.max_accel_mps2;
+        check_input(s.accel_mps2.x, -a, a, Input::AccelX)?;
+        check_input(s.accel_mps2.y, -a, a, Input::AccelY)?;
+        check_input(s.accel_mps2.z, -a, a, Input::AccelZ)?;
+        if let Some(l) = s.rear_axle_load_n {
+            check_input(
+                l,
+                c.load_cell_range_n.0,
+                c.load_cell_range_n.1,
+                Input::RearAxleLoad,
+            )?;
+        }
+        if let Some(x) = s.axle_angle_rad {
+            let lim = self.machine.geometry.axle_stop_rad + 5f64.to_radians();
+            check_input(x, -lim, lim, Input::AxleAngle)?;
+        }
+        for f in s.functional() {
+            for v in f.position_m.coords.iter().chain(f.accel_rel_mps2.iter()) {
+                check_input(*v, -1e3, 1e3, Input::BoomAngle)?;
+            }
+            check_input(f.mass_kg, 0.0, 1e6, Input::Payload)?;
+        }
+        Ok(())
+    }
+
+    /// Reactions for one mass state under the sample's loading and a support.
+    fn reactions_for(
+        &self,
+        s: &Sample,
+        mass: &MassState,
+        support: Support,
+    ) -> Result<(Load, Reactions), KernelError> {
+        let load = resultant_load(
+            mass.mass_kg,
+            &mass.cg_m,
+            &s.attitude.down_in_machine(),
+            &s.accel_mps2,
+            s.functional(),
+        );
+        let r = reactions(
+            &self.machine.geometry,
+            &self.machine.tyres,
+            &mass.cg_m,
+            &load,
+            &s.attitude.global_from_machine(),
+            support,
+            self.config.model,
+        )?;
+        Ok((load, r))
+    }
+
+    /// Support and phase for the sample: measured axle angle, or inferred from the free-pivot
+    /// reactions when there is no sensor.
+    fn support_and_phase(
+        &self,
+        s: &Sample,
+        mass: &MassState,
+    ) -> Result<(Support, Phase), KernelError> {
+        let stop = self.machine.geometry.axle_stop_rad;
+        match self.config.axle {
+            AxleMode::Free => Ok((Support::FreePivot, Phase::PhaseI)),
+            AxleMode::Locked => Ok((
+                Support::FourWheel {
+                    axle_angle_rad: 0.0,
+                },
+                Phase::Locked,
+            )),
+            AxleMode::Stops => {
+                let at_stop_angle = match s.axle_angle_rad {
+                    Some(a) if libm::fabs(a) >= stop - self.config.stop_band_rad => {
+                        Some(a.clamp(-stop, stop))
+                    }
+                    Some(_) => None,
+                    None => {
+                        let (_, r) = self.reactions_for(s, mass, Support::FreePivot)?;
+                        // A front tyre that would have to pull: the chassis has rolled about V1
+                        // onto the stop (FL lifting = right tip = chassis left side up = +angle).
+                        if r.normal_n[1] < 0.0 && r.normal_n[1] <= r.normal_n[0] {
+                            Some(stop)
+                        } else if r.normal_n[0] < 0.0 {
+                            Some(-stop)
+                        } else {
+                            None
+                        }
+                    }
+                };
+                match at_stop_angle {
+                    None => Ok((Support::FreePivot, Phase::PhaseI)),
+                    Some(a) => Ok((Support::FourWheel { axle_angle_rad: a }, Phase::AtStop)),
+                }
+            }
+        }
+    }
+
+    fn payload_estimate(&self, s: &Sample, reading_n: f64) -> Result<f64, KernelError> {
+        let m = &self.machine.mass;
+        let p1 = m.max_payload_kg.max(100.0);
+        let support = match self.config.axle {
+            AxleMode::Locked => Support::FourWheel {
+                axle_angle_rad: 0.0,
+            },
+            AxleMode::Free | AxleMode::Stops => Support::FreePivot,
+        };
+        let s0 = m.state(s.boom_angle_rad, s.boom_extension_m, 0.0)?;
+        let s1 = m.state(s.boom_angle_rad, s.boom_extension_m, p1)?;
+        let r0 = self.reactions_for(s, &s0, support)?.1.rear_axle_n;
+        let r1 = self.reactions_for(s, &s1, support)?.1.rear_axle_n;
+        let slope = (r1 - r0) / p1;
+        if !(libm::fabs(slope) > 1e-9) {
+            return Err(KernelError::Singular);
+        }
+        let target = self.machine.load_cell.reaction_n(reading_n);
+        Ok(((target - r0) / slope).clamp(0.0, m.max_payload_kg * 1.5))
+    }
+
+    /// Assesses one sample.
+    pub fn step(&mut self, s: &Sample) -> Result<Assessment, KernelError> {
+        if let Some(prev) = self.last_t_ns {
+            if s.t_ns < prev {
+                return Err(KernelError::TimeWentBackwards {
+                    previous_ns: prev,
+                    now_ns: s.t_ns,
+                });
+            }
+        }
+        self.check(s)?;
+        let (payload_kg, estimated) = match (s.payload_kg, s.rear_axle_load_n) {
+            (Some(p), _) => (p, false),
+            (None, Some(reading)) => (self.payload_estimate(s, reading)?, true),
+            (None, None) => {
+                return Err(KernelError::NonFinite {
+                    input: Input::Payload,
+                })
+            }
+        };
+        let mass = self
+            .machine
+            .mass
+            .state(s.boom_angle_rad, s.boom_extension_m, payload_kg)?;
+        let assessment = self.assess_mass(s, &mass, payload_kg, estimated)?;
+        self.last_t_ns = Some(s.t_ns);
+        Ok(assessment)
+    }
+
+    /// Assesses a sample for a given mass state (a CG override, as `telestab assess --cg`).
+    /// Does not advance the monitor's clock.
+    pub fn assess_mass(
+        &self,
+        s: &Sample,
+        mass: &MassState,
+        payload_kg: f64,
+        payload_estimated: bool,
+    ) -> Result<Assessment, KernelError> {
+        let g = &self.machine.geometry;
+        let (support, mut phase) = self.support_and_phase(s, mass)?;
+        let (load, reactions) = self.reactions_for(s, mass, support)?;
+        let polygon = match support {
+            Support::FreePivot => g.free_pivot_triangle(),
+            Support::FourWheel { axle_angle_rad } => {
+                let full = g.four_wheel_polygon(axle_angle_rad);
+                let mut kept = [(ContactId::Pivot, Point3::origin()); MAX_CONTACTS];
+                let mut n = 0;
+                for (id, p) in full.ids().iter().zip(full.points()) {
+                    let idx = WHEELS.iter().position(|w| w == id).unwrap_or(0);
+                    if !reactions.lifted[idx] {
+                        kept[n] = (*id, *p);
+                        n += 1;
+                    }
+                }
+                if n >= 3 {
+                    SupportPolygon::new(&kept[..n]).unwrap_or(full)
+                } else {
+                    full
+                }
+            }
+        };
+        if phase == Phase::AtStop && (reactions.lifted[0] || reactions.lifted[1]) {
+            phase = Phase::PhaseII;
+        }
+        let pyramid = Pyramid::new(&polygon, &mass.cg_m, &load)?;
+        let f_norm = load.force_n.norm();
+        let nominal = &self.config.nominal;
+        let mut sides = [SideMargin {
+            present: false,
+            plane_angle_rad: f64::INFINITY,
+            force_angle_rad: f64::INFINITY,
+            normalised: f64::INFINITY,
+            ends: (ContactId::Pivot, ContactId::Pivot),
+        }; 4];
+        let mut min_norm = f64::INFINITY;
+        for side in Side::ALL {
+            if let Some(face) = pyramid.side(side) {
+                let normalised = face.plane_angle_rad * f_norm
+                    / (nominal.margin_rad[side.index()] * nominal.force_n);
+                min_norm = min_norm.min(normalised);
+                sides[side.index()] = SideMargin {
+                    present: true,
+                    plane_angle_rad: face.plane_angle_rad,
+                    force_angle_rad: face.force_angle_rad,
+                    normalised,
+                    ends: face.ends,
+                };
+            }
+        }
+        let critical_face = pyramid.critical();
+
+        // Indices. The critical lateral side is the one with the smaller margin.
+        let (lat_side, lat) = match (pyramid.side(Side::Left), pyramid.side(Side::Right)) {
+            (Some(l), Some(r)) if l.plane_angle_rad < r.plane_angle_rad => (Side::Left, Some(l)),
+            (_, Some(r)) => (Side::Right, Some(r)),
+            (Some(l), None) => (Side::Left, Some(l)),
+            (None, None) => (Side::Right, None),
+        };
+        // Roll towards the side: + roll is rolled to the right.
+        let sign = if lat_side == Side::Right { 1.0 } else { -1.0 };
+        let (roll_toward, rate_toward) = (sign * s.attitude.roll_rad, sign * s.roll_rate_rad_s);
+        let (crit_roll, crit_rate) = match lat {
+            Some(face) => (
+                roll_toward.max(0.0) + face.force_angle_rad.max(0.0),
+                critical_roll_rate(mass.mass_kg, &mass.inertia_kgm2, f_norm, face),
+            ),
+            None => (0.0, 0.0),
+        };
+        let indices = Indices {
+            ssf: ssf(g.mean_track_m(), mass.cg_m.z),
+            ltr: ltr(&reactions),
+            lltr: lltr(&reactions),
+            si: stability_index(roll_toward, crit_roll, rate_toward, crit_rate),
+            critical_roll_rad: crit_roll,
+            critical_roll_rate_rad_s: crit_rate,
+        };
+
+        let load_cell = match s.rear_axle_load_n {
+            None => None,
+            Some(reading) => {
+                let cell = &self.machine.load_cell;
+                let predicted = cell.reading_n(reactions.rear_axle_n);
+                let from_cell = cell.reaction_n(reading);
+                let residual = from_cell - reactions.rear_axle_n;
+                let total = reactions.total_n();
+                let b = g.wheelbase_m;
+                let x_cp = if total > 0.0 {
+                    b * (1.0 - from_cell / total)
+                } else {
+                    b
+                };
+                let (xg, zg) = (mass.cg_m.x, mass.cg_m.z);
+                let front_margin = libm::atan2(b - xg, zg) - libm::atan2(x_cp - xg, zg);
+                Some(LoadCellCheck {
+                    measured_n: reading,
+                    predicted_n: predicted,
+                    residual_n: residual,
+                    front_margin_from_load_cell_rad: front_margin,
+                    payload_estimate_kg: if payload_estimated {
+                        Some(payload_kg)
+                    } else {
+                        None
+                    },
+                    mismatch: !payload_estimated
+                        && libm::fabs(residual) > self.config.mismatch_tolerance_n,
+                })
+            }
+        };
+
+        Ok(Assessment {
+            t_ns: s.t_ns,
+            mass: *mass,
+            payload_kg,
+            load,
+            reactions,
+            phase,
+            support,
+            polygon,
+            pyramid,
+            sides,
+            critical: critical_face.side,
+            min_margin_rad: critical_face.plane_angle_rad,
+            min_normalised: min_norm,
+            indices,
+            load_cell,
+        })
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::cg::{BoomModel, MassModel};
+    use crate::geometry::Geometry;
+    use crate::machine::{LoadCell, Tyres};
+    use approx::assert_abs_diff_eq;
+
+    /// A plausible 2.7 t / 4 m class machine (not the fitted reference file).
+    pub(crate) fn machine() -> Machine {
+        Machine {
+            geometry: Geometry::reference(),
+            mass: MassModel {
+                chassis_mass_kg: 2100.0,
+                chassis_cg_m: Point3::new(0.55, -0.07, 0.62),
+                chassis_gyration_m: 0.7,
+                boom: BoomModel {
+                    pivot_m: Point3::new(-0.35, 0.0, 1.25),
+                    angle_gain: 1.0,
+                    angle_offset_rad: 0.0,
+                    base_mass_kg: 150.0,
+                    base_cg_along_m: 1.3,
+                    base_cg_normal_m: 0.0,
+                    moving_mass_kg: 450.0,
+                    moving_cg_along_m: 2.4,
+                    moving_cg_normal_m: 0.0,
+                    tip_along_m: 3.3,
+                    tip_normal_m: -0.1,
+                    load_centre_from_tip_m: Vector3::new(0.5, -0.092, -0.3),
+                    max_extension_m: 1.24,
+                    min_angle_rad: -10f64.to_radians(),
+                    max_angle_rad: 62f64.to_radians(),
+                },
+                max_payload_kg: 1600.0,
+            },
+            tyres: Tyres::default(),
+            load_cell: LoadCell {
+                gain: 0.4,
+                offset_n: 0.0,
+                cutoff_n: 2600.0,
+            },
+        }
+    }
+
+    fn monitor(axle: AxleMode) -> Monitor {
+        let m = machine();
+        Monitor::new(
+            m,
+            MonitorConfig::for_machine(&m, axle, ReactionModel::Platform).unwrap(),
+        )
+        .unwrap()
+    }
+
+    fn level(t_ns: u64, payload: f64) -> Sample {
+        Sample::at_rest(t_ns, Attitude::default(), 0.2, 0.5, payload)
+    }
+
+    #[test]
+    fn level_ground_assessment_is_consistent() {
+        let mut mon = monitor(AxleMode::Stops);
+        let a = mon
+            .step(&Sample::at_rest(0, Attitude::default(), -0.17, 0.0, 0.0))
+            .unwrap();
+        assert_abs_diff_eq!(a.reactions.total_n(), a.mass.weight_n(), epsilon = 1e-6);
+        assert_eq!(a.phase, Phase::PhaseI);
+        assert!(a
+            .sides
+            .iter()
+            .filter(|s| s.present)
+            .all(|s| s.plane_angle_rad > 0.0));
+        assert!(!a.side(Side::Rear).present);
+        // CG right of the centre line: the right side is critical.
+        assert_eq!(a.critical, Side::Right);
+        assert_abs_diff_eq!(a.indices.si, 100.0 * (1.0 - 0.0), epsilon = 1e-9);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors_never_an_answer() {
+        let mut mon = monitor(AxleMode::Stops);
+        let mut s = level(0, 0.0);
+        s.attitude.roll_rad = f64::NAN;
+        assert_eq!(
+            mon.step(&s),
+            Err(KernelError::NonFinite { input: Input::Roll })
+        );
+        let mut s = level(0, 0.0);
+        s.attitude.pitch_rad = 1.2;
+        assert!(matches!(
+            mon.step(&s),
+            Err(KernelError::OutOfRange {
+                input: Input::Pitch,
+                ..
+            })
+        ));
+        let mut s = level(0, 0.0);
+        s.boom_extension_m = 3.0;
+        assert!(matches!(
+            mon.step(&s),
+            Err(KernelError::OutOfRange {
+                input: Input::BoomExtension,
+                ..
+            })
+        ));
+        let mut s = level(0, 0.0);
+        s.payload_kg = None;
+        assert!(mon.step(&s).is_err());
+        mon.step(&level(10, 0.0)).unwrap();
+        assert_eq!(
+            mon.step(&level(5, 0.0)),
+            Err(KernelError::TimeWentBackwards {
+                previous_ns: 10,
+                now_ns: 5
+            })
+        );
+    }
+
+    #[test]
+    fn load_cell_estimates_an_unknown_payload_and_flags_a_mismatch() {
+        let mut mon = monitor(AxleMode::Stops);
+        let truth = mon.step(&level(0, 900.0)).unwrap();
+        let reading = mon
+            .machine()
+            .load_cell
+            .reading_n(truth.reactions.rear_axle_n);
+        // Unknown payload: recovered from the cell.
+        let mut s = level(1, 0.0);
+        s.payload_kg = None;
+        s.rear_axle_load_n = Some(reading);
+        let est = mon.step(&s).unwrap();
+        assert_abs_diff_eq!(est.payload_kg, 900.0, epsilon = 1e-6);
+        assert_eq!(
+            est.load_cell.unwrap().payload_estimate_kg,
+            Some(est.payload_kg)
+        );
+        // Known payload, consistent reading: small residual, the cell's frontal margin equals
+        // the pyramid's (force in the x–z plane up to the CG's small lateral offset).
+        let mut s = level(2, 900.0);
+        s.rear_axle_load_n = Some(reading);
+        let ok = mon.step(&s).unwrap();
+        let lc = ok.load_cell.unwrap();
+        assert_abs_diff_eq!(lc.residual_n, 0.0, epsilon = 1e-6);
+        assert!(!lc.mismatch);
+        let front = ok.side(Side::Front).plane_angle_rad;
+        assert_abs_diff_eq!(lc.front_margin_from_load_cell_rad, front, epsilon = 0.01);
+        // Wrong attachment: the axle carries 3 kN less than predicted.
+        let mut s = level(3, 900.0);
+        s.rear_axle_load_n = Some(reading - 0.4 * 3000.0);
+        let bad = mon.step(&s).unwrap().load_cell.unwrap();
+        assert_abs_diff_eq!(bad.residual_n, -3000.0, epsilon = 1e-6);
+        assert!(bad.mismatch);
+        assert!(bad.front_margin_from_load_cell_rad < lc.front_margin_from_load_cell_rad);
+    }
+
+    #[test]
+    fn stops_without_a_sensor_infer_phase_ii_past_v1() {
+        let mut mon = monitor(AxleMode::Stops);
+        let heading = 90f64.to_radians() + (0.628f64 / 1.75).atan();
+        let mut phases = [false; 2];
+        for k in 0..90 {
+            let att = Attitude::from_platform((k as f64 * 0.5).to_radians(), heading);
+            let s = Sample::at_rest(k, att, -0.17, 0.0, 0.0);
+            let a = mon.step(&s).unwrap();
+            match a.phase {
+                Phase::PhaseI => {
+                    phases[0] = true;
+                    assert_eq!(a.polygon.len(), 3);
+                }
+                Phase::PhaseII => {
+                    phases[1] = true;
+                    // V2 = FR–RR governs the right side.
+                    let right = a.side(Side::Right);
+                    let ends = [right.ends.0, right.ends.1];
+                    assert!(
+                        ends.contains(&ContactId::FrontRight)
+                            && ends.contains(&ContactId::RearRight)
+                    );
+                }
+                _ => {}
+            }
+        }
+        assert_eq!(phases, [true, true]);
+    }
+
+    #[test]
+    fn measured_axle_angle_selects_the_phase() {
+        let mut mon = monitor(AxleMode::Stops);
+        let mut s = level(0, 0.0);
+        s.axle_angle_rad = Some(2f64.to_radians());
+        assert_eq!(mon.step(&s).unwrap().phase, Phase::PhaseI);
+        s.t_ns = 1;
+        s.axle_angle_rad = Some(7f64.to_radians());
+        let a = mon.step(&s).unwrap();
+        assert!(matches!(a.phase, Phase::AtStop | Phase::PhaseII));
+        assert!(matches!(a.support, Support::FourWheel { .. }));
+        assert_eq!(
+            monitor(AxleMode::Locked)
+                .step(&level(0, 0.0))
+                .unwrap()
+                .phase,
+            Phase::Locked
+        );
+    }
+
+    #[test]
+    fn the_same_sample_gives_bit_identical_assessments() {
+        let mut s = Sample::at_rest(
+            7,
+            Attitude {
+                pitch_rad: 0.05,
+                roll_rad: -0.08,
+            },
+            0.4,
+            1.0,
+            1200.0,
+        );
+        s.roll_rate_rad_s = 0.03;
+        s.accel_mps2 = Vector3::new(-1.5, 0.4, 0.0);
+        s.rear_axle_load_n = Some(3000.0);
+        let a = monitor(AxleMode::Stops).step(&s).unwrap();
+        let b = monitor(AxleMode::Stops).step(&s).unwrap();
+        for (x, y) in a.sides.iter().zip(b.sides.iter()) {
+            assert_eq!(x.plane_angle_rad.to_bits(), y.plane_angle_rad.to_bits());
+            assert_eq!(x.force_angle_rad.to_bits(), y.force_angle_rad.to_bits());
+        }
+        for (x, y) in a.reactions.normal_n.iter().zip(b.reactions.normal_n.iter()) {
+            assert_eq!(x.to_bits(), y.to_bits());
+        }
+        assert_eq!(a.indices.si.to_bits(), b.indices.si.to_bits());
+    }
+
+    #[test]
+    fn si_falls_with_roll_rate_towards_the_critical_side() {
+        let mut mon = monitor(AxleMode::Free);
+        let heading = 90f64.to_radians() + (0.628f64 / 1.75).atan();
+        let att = Attitude::from_platform(10f64.to_radians(), heading);
+        let mut s = Sample::at_rest(0, att, 0.9, 1.2, 0.0);
+        let still = mon.step(&s).unwrap();
+        assert_eq!(still.critical, Side::Right);
+        assert!(still.indices.si > 0.0 && still.indices.si < 100.0);
+        s.t_ns = 1;
+        s.roll_rate_rad_s = 0.5 * still.indices.critical_roll_rate_rad_s;
+        let rolling = mon.step(&s).unwrap();
+        assert_abs_diff_eq!(rolling.indices.si, still.indices.si * 0.75, epsilon = 1e-9);
+        s.t_ns = 2;
+        s.roll_rate_rad_s = -0.5;
+        assert_abs_diff_eq!(
+            mon.step(&s).unwrap().indices.si,
+            still.indices.si,
+            epsilon = 1e-12
+        );
+    }
+}

@@ -96,6 +96,9 @@ pub enum KernelError {
     /// The resultant force does not press the machine onto its support (|F| ≈ 0 or pointing
     /// away from the ground): no margin is defined.
     NoDownforce,
+    /// The CG lies on or below the support plane (e.g. below the plane through the front
+    /// contacts and the elevated pivot): the stability pyramid is inverted and undefined.
+    CgBelowSupport,
     /// The sample's time stamp is earlier than the previous one.
     TimeWentBackwards {
         /// Previous sample time, ns.
@@ -138,6 +141,9 @@ impl fmt::Display for KernelError {
             }
             KernelError::NoDownforce => {
                 f.write_str("resultant force does not press the machine onto its support")
+            }
+            KernelError::CgBelowSupport => {
+                f.write_str("centre of gravity lies on or below the support plane")
             }
             KernelError::TimeWentBackwards {
                 previous_ns,

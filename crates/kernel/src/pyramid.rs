@@ -110,6 +110,14 @@ impl Pyramid {
         if !(f.norm() > 1e-9) {
             return Err(KernelError::NoDownforce);
         }
+        // The apex must lie above the support plane, or the pyramid is inverted (a CG below
+        // the plane through the front contacts and an elevated pivot).
+        let sp = polygon.support_plane();
+        let up = if sp[2] >= 0.0 { 1.0 } else { -1.0 };
+        let height = up * (sp[0] * cg_m.x + sp[1] * cg_m.y + sp[2] * cg_m.z + sp[3]);
+        if !(height > 0.0) {
+            return Err(KernelError::CgBelowSupport);
+        }
         let centroid = polygon.centroid();
         let first = face_for_edge(&polygon.edge(0), &centroid, cg_m, load)?;
         let mut faces = [first; MAX_CONTACTS];

@@ -185,26 +185,32 @@ fn four_tyres(
             None => return Ok((n, true)),
         }
     }
-    // No admissible contact set: the machine tips. Report the rigid three-tyre solution of
-    // the three tyres that are lowest (smallest gap, then most loaded), negative values and
-    // all, so the caller sees which support would have to pull.
-    let drop = order[3];
-    let idx: [usize; 3] = {
-        let mut out = [0usize; 3];
+    // No admissible contact set: the machine tips. Report the rigid three-tyre solution that
+    // is closest to admissible (largest minimum reaction), negative values and all, so the
+    // caller sees which support would have to pull. Choosing by value keeps y → −y symmetry.
+    let mut best: Option<([f64; 4], f64)> = None;
+    for drop in 0..4 {
+        let mut idx = [0usize; 3];
         let mut c = 0;
         for j in 0..4 {
             if j != drop {
-                out[c] = j;
+                idx[c] = j;
                 c += 1;
             }
         }
-        out
-    };
-    let sol = solve3([coords[idx[0]], coords[idx[1]], coords[idx[2]]], rhs)?;
-    let mut n = [0.0; 4];
-    for (c, j) in idx.iter().enumerate() {
-        n[*j] = sol[c];
+        let Ok(sol) = solve3([coords[idx[0]], coords[idx[1]], coords[idx[2]]], rhs) else {
+            continue;
+        };
+        let mut n = [0.0; 4];
+        for (c, j) in idx.iter().enumerate() {
+            n[*j] = sol[c];
+        }
+        let worst = sol.min();
+        if best.is_none_or(|b| worst > b.1) {
+            best = Some((n, worst));
+        }
     }
+    let (n, _) = best.ok_or(KernelError::Singular)?;
     Ok((n, false))
 }
 

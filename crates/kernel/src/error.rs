@@ -99,6 +99,8 @@ pub enum KernelError {
     /// The CG lies on or below the support plane (e.g. below the plane through the front
     /// contacts and the elevated pivot): the stability pyramid is inverted and undefined.
     CgBelowSupport,
+    /// The monitor has no mass model (a geometry-only machine file): give a CG and mass.
+    NoMassModel,
     /// The sample's time stamp is earlier than the previous one.
     TimeWentBackwards {
         /// Previous sample time, ns.
@@ -141,6 +143,9 @@ impl fmt::Display for KernelError {
             }
             KernelError::NoDownforce => {
                 f.write_str("resultant force does not press the machine onto its support")
+            }
+            KernelError::NoMassModel => {
+                f.write_str("the machine has no mass model: give the CG and the mass")
             }
             KernelError::CgBelowSupport => {
                 f.write_str("centre of gravity lies on or below the support plane")

@@ -11,13 +11,14 @@
 
 use nalgebra::{Point3, Vector3};
 
+use crate::cg::MassModel;
 use crate::cg::MassState;
 use crate::error::{check_input, check_param, Field, KernelError};
 use crate::frames::Attitude;
-use crate::geometry::{ContactId, Side, SupportPolygon, MAX_CONTACTS};
+use crate::geometry::{ContactId, Geometry, Side, SupportPolygon, MAX_CONTACTS};
 use crate::indices::{critical_roll_rate, lltr, ltr, ssf, stability_index, Indices};
 use crate::loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
-use crate::machine::Machine;
+use crate::machine::{LoadCell, Machine, Tyres};
 use crate::pyramid::Pyramid;
 use crate::rear_axle::{AxleMode, Phase};
 use crate::transfer::{reactions, ReactionModel, Reactions, Support, WHEELS};
@@ -133,13 +134,20 @@ impl MonitorConfig {
         machine.validate()?;
         let b = &machine.mass.boom;
         let state = machine.mass.state(b.min_angle_rad, 0.0, 0.0)?;
+        MonitorConfig::for_nominal_state(&machine.geometry, &state, axle, model)
+    }
+
+    /// Defaults with the nominal margins of `state` on level ground (for a machine known only
+    /// by its geometry and one CG).
+    pub fn for_nominal_state(
+        geometry: &Geometry,
+        state: &MassState,
+        axle: AxleMode,
+        model: ReactionModel,
+    ) -> Result<MonitorConfig, KernelError> {
         let load = Load::gravity(state.mass_kg, &-Vector3::z());
-        let tri = Pyramid::new(&machine.geometry.free_pivot_triangle(), &state.cg_m, &load)?;
-        let rect = Pyramid::new(
-            &machine.geometry.four_wheel_polygon(0.0),
-            &state.cg_m,
-            &load,
-        )?;
+        let tri = Pyramid::new(&geometry.free_pivot_triangle(), &state.cg_m, &load)?;
+        let rect = Pyramid::new(&geometry.four_wheel_polygon(0.0), &state.cg_m, &load)?;
         let own = if axle == AxleMode::Locked {
             &rect
         } else {
@@ -272,7 +280,10 @@ impl Assessment {
 /// The stability monitor of one machine.
 #[derive(Clone, Copy, Debug)]
 pub struct Monitor {
-    machine: Machine,
+    geometry: Geometry,
+    tyres: Tyres,
+    load_cell: LoadCell,
+    mass: Option<MassModel>,
     config: MonitorConfig,
     last_t_ns: Option<u64>,
 }
@@ -283,15 +294,51 @@ impl Monitor {
         machine.validate()?;
         config.validate()?;
         Ok(Monitor {
-            machine,
+            geometry: machine.geometry,
+            tyres: machine.tyres,
+            load_cell: machine.load_cell,
+            mass: Some(machine.mass),
             config,
             last_t_ns: None,
         })
     }
 
-    /// The machine.
-    pub fn machine(&self) -> &Machine {
-        &self.machine
+    /// A monitor for a machine known only by its geometry: [`Monitor::assess_mass`] works
+    /// with a given mass state (a CG and mass from elsewhere); [`Monitor::step`] reports
+    /// [`KernelError::NoMassModel`].
+    pub fn without_mass_model(
+        geometry: Geometry,
+        tyres: Tyres,
+        load_cell: LoadCell,
+        config: MonitorConfig,
+    ) -> Result<Monitor, KernelError> {
+        geometry.validate()?;
+        tyres.validate()?;
+        load_cell.validate()?;
+        config.validate()?;
+        Ok(Monitor {
+            geometry,
+            tyres,
+            load_cell,
+            mass: None,
+            config,
+            last_t_ns: None,
+        })
+    }
+
+    /// The machine's geometry.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// The load cell.
+    pub fn load_cell(&self) -> &LoadCell {
+        &self.load_cell
+    }
+
+    /// The mass model, if any.
+    pub fn mass_model(&self) -> Option<&MassModel> {
+        self.mass.as_ref()
     }
 
     /// The configuration.
@@ -338,7 +385,7 @@ impl Monitor {
             )?;
         }
         if let Some(x) = s.axle_angle_rad {
-            let lim = self.machine.geometry.axle_stop_rad + 5f64.to_radians();
+            let lim = self.geometry.axle_stop_rad + 5f64.to_radians();
             check_input(x, -lim, lim, Input::AxleAngle)?;
         }
         for f in s.functional() {
@@ -365,8 +412,8 @@ impl Monitor {
             s.functional(),
         );
         let r = reactions(
-            &self.machine.geometry,
-            &self.machine.tyres,
+            &self.geometry,
+            &self.tyres,
             &mass.cg_m,
             &load,
             &s.attitude.global_from_machine(),
@@ -383,7 +430,7 @@ impl Monitor {
         s: &Sample,
         mass: &MassState,
     ) -> Result<(Support, Phase), KernelError> {
-        let stop = self.machine.geometry.axle_stop_rad;
+        let stop = self.geometry.axle_stop_rad;
         match self.config.axle {
             AxleMode::Free => Ok((Support::FreePivot, Phase::PhaseI)),
             AxleMode::Locked => Ok((
@@ -420,7 +467,7 @@ impl Monitor {
     }
 
     fn payload_estimate(&self, s: &Sample, reading_n: f64) -> Result<f64, KernelError> {
-        let m = &self.machine.mass;
+        let m = self.mass.as_ref().ok_or(KernelError::NoMassModel)?;
         let p1 = m.max_payload_kg.max(100.0);
         let support = match self.config.axle {
             AxleMode::Locked => Support::FourWheel {
@@ -436,7 +483,7 @@ impl Monitor {
         if !(libm::fabs(slope) > 1e-9) {
             return Err(KernelError::Singular);
         }
-        let target = self.machine.load_cell.reaction_n(reading_n);
+        let target = self.load_cell.reaction_n(reading_n);
         Ok(((target - r0) / slope).clamp(0.0, m.max_payload_kg * 1.5))
     }
 
@@ -460,10 +507,8 @@ impl Monitor {
                 })
             }
         };
-        let mass = self
-            .machine
-            .mass
-            .state(s.boom_angle_rad, s.boom_extension_m, payload_kg)?;
+        let model = self.mass.as_ref().ok_or(KernelError::NoMassModel)?;
+        let mass = model.state(s.boom_angle_rad, s.boom_extension_m, payload_kg)?;
         let assessment = self.assess_mass(s, &mass, payload_kg, estimated)?;
         self.last_t_ns = Some(s.t_ns);
         Ok(assessment)
@@ -478,7 +523,7 @@ impl Monitor {
         payload_kg: f64,
         payload_estimated: bool,
     ) -> Result<Assessment, KernelError> {
-        let g = &self.machine.geometry;
+        let g = &self.geometry;
         let (support, mut phase) = self.support_and_phase(s, mass)?;
         let (load, reactions) = self.reactions_for(s, mass, support)?;
         let polygon = match support {
@@ -560,7 +605,7 @@ impl Monitor {
         let load_cell = match s.rear_axle_load_n {
             None => None,
             Some(reading) => {
-                let cell = &self.machine.load_cell;
+                let cell = &self.load_cell;
                 let predicted = cell.reading_n(reactions.rear_axle_n);
                 let from_cell = cell.reaction_n(reading);
                 let residual = from_cell - reactions.rear_axle_n;
@@ -729,10 +774,7 @@ pub(crate) mod tests {
     fn load_cell_estimates_an_unknown_payload_and_flags_a_mismatch() {
         let mut mon = monitor(AxleMode::Stops);
         let truth = mon.step(&level(0, 900.0)).unwrap();
-        let reading = mon
-            .machine()
-            .load_cell
-            .reading_n(truth.reactions.rear_axle_n);
+        let reading = mon.load_cell().reading_n(truth.reactions.rear_axle_n);
         // Unknown payload: recovered from the cell.
         let mut s = level(1, 0.0);
         s.payload_kg = None;

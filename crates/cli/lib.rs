@@ -1,1 +1,3 @@
-//! telestab: the daemon and command line.
+//! telestab: the daemon and command line. Each subcommand lives in a file named after it.
+
+pub mod assess;

@@ -68,8 +68,14 @@ pub fn run(args: &CalibrateArgs, out: &mut dyn Write) -> Result<(), String> {
     } else {
         LoadCellFit::GainOnly
     };
-    let c = calibrate(&text, &args.machine, &cg_table, load_cell_table.as_ref(), fit)
-        .map_err(|e| e.to_string())?;
+    let c = calibrate(
+        &text,
+        &args.machine,
+        &cg_table,
+        load_cell_table.as_ref(),
+        fit,
+    )
+    .map_err(|e| e.to_string())?;
 
     if let Some(path) = &args.write {
         write_atomically(path, &c.toml)?;
@@ -102,7 +108,8 @@ mod tests {
 
     /// A scratch directory with the reference files, unique per test.
     fn scratch(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("telestab-calibrate-{}-{name}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("telestab-calibrate-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("reference.toml"), REFERENCE_TOML).unwrap();
         std::fs::write(dir.join("table4.csv"), REFERENCE_TABLE4_CSV).unwrap();
@@ -129,7 +136,7 @@ mod tests {
         let text = String::from_utf8(out).unwrap();
         assert!(text.contains("unladen mass     2700 ± 44 kg"), "{text}");
         assert!(text.contains("EP-12"), "{text}");
-        assert!(text.contains("gain 0.468"), "{text}");
+        assert!(text.contains("gain 0.4679 (offset 0.0 N held"), "{text}");
         assert!(text.ends_with(&format!("wrote {}\n", dir.join("out.toml").display())));
         let written = MachineFile::load(&dir.join("out.toml")).unwrap();
         assert_eq!(written.mass, MachineFile::reference().mass);
@@ -159,11 +166,18 @@ mod tests {
         let e = run(&a, &mut Vec::new()).unwrap_err();
         assert!(e.contains("missing.csv: cannot read"), "{e}");
         assert!(!e.contains('\n'));
-        std::fs::write(dir.join("bad.toml"), "[geometry]\nwheelbase_m = -1\n").unwrap();
+        let bad = REFERENCE_TOML.replace("wheelbase_m = 1.75 ", "wheelbase_m = -1 ");
+        std::fs::write(dir.join("bad.toml"), bad).unwrap();
         a.cg_table = dir.join("table4.csv");
         a.machine = dir.join("bad.toml");
         let e = run(&a, &mut Vec::new()).unwrap_err();
-        assert!(e.contains("bad.toml:2: [geometry]"), "{e}");
+        let line = REFERENCE_TOML
+            .lines()
+            .position(|l| l.starts_with("wheelbase_m"))
+            .unwrap()
+            + 1;
+        let expect = format!("bad.toml:{line}: [geometry] wheelbase_m = -1 is outside [0.3, 10]");
+        assert!(e.contains(&expect), "{e}");
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -1,3 +1,4 @@
 //! telestab: the daemon and command line. Each subcommand lives in a file named after it.
 
 pub mod assess;
+pub mod calibrate;

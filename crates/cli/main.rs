@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use telestab::assess::{self, AssessArgs, TiltLimitArgs};
+use telestab::calibrate::{self, CalibrateArgs};
 
 /// telestab: real-time onboard stability monitor for telehandlers.
 #[derive(Parser, Debug)]
@@ -20,6 +21,8 @@ enum Command {
     Assess(AssessArgs),
     /// The lowest platform tilt at which a reaction reaches zero, for a heading.
     TiltLimit(TiltLimitArgs),
+    /// Refit the mass model (and load cell) from measured CGs; write a new machine file.
+    Calibrate(CalibrateArgs),
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -28,6 +31,7 @@ fn run(cli: Cli) -> Result<(), String> {
     let result = match cli.command {
         Command::Assess(a) => assess::run_assess(&a, &mut out),
         Command::TiltLimit(a) => assess::run_tilt_limit(&a, &mut out),
+        Command::Calibrate(a) => calibrate::run(&a, &mut out),
     };
     let _ = out.flush();
     result

@@ -1,0 +1,449 @@
+//! Decision logic in the spirit of EN 15000 LLMI/LLMC, extended to lateral and dynamic
+//! stability: per-axis levels green / yellow (warning, buzzer) / red (cut-off) on the
+//! normalised margins, with hysteresis and a minimum dwell; a short-horizon prediction from
+//! the margin's rate (time to limit) that raises the level early; cut-off requests only for
+//! the movements that aggravate a red axis; fail-safe on any fault; a time-limited override.
+//!
+//! Sans-IO and deterministic: time is passed in.
+
+use telestab_can::{AlarmLevel, Cutoffs, Faults, NodeState};
+use telestab_kernel::{Assessment, Phase, Side};
+
+/// Movements that make tipping about `side` worse.
+///
+/// * front (forward tip): extending, lowering (the load moves out and down), tilting the
+///   attachment forward, driving forward (a stop pitches the load forward);
+/// * rear (rearward tip, unladen with the boom high): raising, retracting, tilting back,
+///   reversing;
+/// * left / right (lateral tip): raising and extending (the CG rises and, on a slope, moves
+///   downhill), and travelling either way.
+///
+/// The complement is what recovers: retract and raise forward; lower and extend rearward;
+/// lower and retract sideways.
+pub const fn aggravating(side: Side) -> Cutoffs {
+    match side {
+        Side::Front => Cutoffs(
+            Cutoffs::BOOM_EXTEND.0
+                | Cutoffs::BOOM_LOWER.0
+                | Cutoffs::ATTACHMENT_TILT_FORWARD.0
+                | Cutoffs::TRAVEL_FORWARD.0,
+        ),
+        Side::Rear => Cutoffs(
+            Cutoffs::BOOM_RAISE.0
+                | Cutoffs::BOOM_RETRACT.0
+                | Cutoffs::ATTACHMENT_TILT_BACK.0
+                | Cutoffs::TRAVEL_REVERSE.0,
+        ),
+        Side::Left | Side::Right => Cutoffs(
+            Cutoffs::BOOM_RAISE.0
+                | Cutoffs::BOOM_EXTEND.0
+                | Cutoffs::TRAVEL_FORWARD.0
+                | Cutoffs::TRAVEL_REVERSE.0,
+        ),
+    }
+}
+
+/// The movements left to the operator in fail-safe while an override is active: bringing
+/// the load in and down.
+pub const FAIL_SAFE_OVERRIDE_ALLOWED: Cutoffs =
+    Cutoffs(Cutoffs::BOOM_RETRACT.0 | Cutoffs::BOOM_LOWER.0);
+
+/// Thresholds of the decision logic (normalised margins: 1 = the machine's nominal margin).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Thresholds {
+    /// Enter yellow below this normalised margin.
+    pub yellow: f64,
+    /// Enter red below this normalised margin.
+    pub red: f64,
+    /// Leave a level only this far above its entry threshold.
+    pub hysteresis: f64,
+    /// A level is held at least this long before it may drop, ns.
+    pub min_dwell_ns: u64,
+    /// Yellow when the predicted time to the limit is below this, s.
+    pub horizon_yellow_s: f64,
+    /// Red when the predicted time to the limit is below this, s.
+    pub horizon_red_s: f64,
+    /// Time constant of the margin-rate filter, s.
+    pub rate_filter_s: f64,
+    /// Yellow on the front axis when the load-cell reading is below `factor × cutoff`.
+    pub load_cell_warning_factor: f64,
+    /// Longest override, ns.
+    pub override_max_ns: u64,
+}
+
+impl Default for Thresholds {
+    fn default() -> Thresholds {
+        Thresholds {
+            yellow: 0.35,
+            red: 0.15,
+            hysteresis: 0.05,
+            min_dwell_ns: 500_000_000,
+            horizon_yellow_s: 3.0,
+            horizon_red_s: 1.0,
+            rate_filter_s: 0.3,
+            load_cell_warning_factor: 1.25,
+            override_max_ns: 60_000_000_000,
+        }
+    }
+}
+
+impl Thresholds {
+    /// Checks ordering and ranges; the message names the offending key.
+    pub fn validate(&self) -> Result<(), String> {
+        let ok = |c: bool, m: &str| if c { Ok(()) } else { Err(m.to_string()) };
+        ok(
+            self.red > 0.0 && self.red < self.yellow && self.yellow < 2.0,
+            "thresholds: need 0 < red < yellow < 2",
+        )?;
+        ok(
+            (0.0..0.5).contains(&self.hysteresis),
+            "thresholds: hysteresis must be in [0, 0.5)",
+        )?;
+        ok(
+            self.horizon_red_s >= 0.0
+                && self.horizon_red_s <= self.horizon_yellow_s
+                && self.horizon_yellow_s < 60.0,
+            "thresholds: need 0 <= horizon_red_s <= horizon_yellow_s < 60",
+        )?;
+        ok(
+            self.rate_filter_s > 0.0 && self.rate_filter_s < 10.0,
+            "thresholds: rate_filter_s must be in (0, 10)",
+        )?;
+        ok(
+            self.load_cell_warning_factor >= 1.0 && self.load_cell_warning_factor < 10.0,
+            "thresholds: load_cell_warning_factor must be in [1, 10)",
+        )?;
+        ok(
+            self.override_max_ns > 0,
+            "thresholds: override must last more than 0 s",
+        )
+    }
+}
+
+/// Something worth one log line.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Event {
+    /// The overall level changed.
+    Level {
+        /// Previous level.
+        from: AlarmLevel,
+        /// New level.
+        to: AlarmLevel,
+        /// Critical axis at the change.
+        axis: Option<Side>,
+        /// Its normalised margin.
+        normalised: f64,
+        /// Its plane-angle margin, rad.
+        margin_rad: f64,
+        /// Predicted time to the limit, s (infinite when the margin is not shrinking).
+        time_to_limit_s: f64,
+    },
+    /// The rear axle changed phase.
+    Phase {
+        /// Previous phase.
+        from: Phase,
+        /// New phase.
+        to: Phase,
+    },
+    /// The set of faults changed.
+    Faults {
+        /// Previous faults.
+        from: Faults,
+        /// New faults.
+        to: Faults,
+    },
+    /// An override started.
+    OverrideStarted {
+        /// When it will end, ns.
+        until_ns: u64,
+    },
+    /// An override ended (expired or cancelled).
+    OverrideEnded,
+}
+
+/// The decision of one cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// Cycle time, ns.
+    pub t_ns: u64,
+    /// Overall level (max over the axes; red in fail-safe).
+    pub level: AlarmLevel,
+    /// Level per side `[front, rear, left, right]`.
+    pub side_levels: [AlarmLevel; 4],
+    /// Critical axis (smallest normalised margin), `None` in fail-safe without an assessment.
+    pub critical: Option<Side>,
+    /// Movements to cut.
+    pub cutoffs: Cutoffs,
+    /// Buzzer request.
+    pub buzzer: bool,
+    /// Active faults.
+    pub faults: Faults,
+    /// Predicted time to the limit on the critical axis, s (infinite when not shrinking).
+    pub time_to_limit_s: f64,
+    /// Override active.
+    pub override_active: bool,
+    /// Node state (run or fail-safe).
+    pub state: NodeState,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct SideState {
+    level: AlarmLevel,
+    since_ns: u64,
+    last_normalised: Option<(u64, f64)>,
+    rate_per_s: f64,
+}
+
+/// The decision engine.
+#[derive(Clone, Debug)]
+pub struct DecisionEngine {
+    thresholds: Thresholds,
+    sides: [SideState; 4],
+    overall: AlarmLevel,
+    phase: Option<Phase>,
+    faults: Faults,
+    override_until_ns: Option<u64>,
+}
+
+fn level_for(normalised: f64, current: AlarmLevel, t: &Thresholds) -> AlarmLevel {
+    let red_exit = t.red
+        + if current == AlarmLevel::Red {
+            t.hysteresis
+        } else {
+            0.0
+        };
+    let yellow_exit = t.yellow
+        + if current != AlarmLevel::Green {
+            t.hysteresis
+        } else {
+            0.0
+        };
+    if !(normalised >= red_exit) {
+        AlarmLevel::Red
+    } else if normalised < yellow_exit {
+        AlarmLevel::Yellow
+    } else {
+        AlarmLevel::Green
+    }
+}
+
+fn level_for_time(ttl_s: f64, t: &Thresholds) -> AlarmLevel {
+    if ttl_s < t.horizon_red_s {
+        AlarmLevel::Red
+    } else if ttl_s < t.horizon_yellow_s {
+        AlarmLevel::Yellow
+    } else {
+        AlarmLevel::Green
+    }
+}
+
+fn rank(l: AlarmLevel) -> u8 {
+    l as u8
+}
+
+fn max_level(a: AlarmLevel, b: AlarmLevel) -> AlarmLevel {
+    if rank(a) >= rank(b) {
+        a
+    } else {
+        b
+    }
+}
+
+impl DecisionEngine {
+    /// A new engine; everything starts green.
+    pub fn new(thresholds: Thresholds) -> DecisionEngine {
+        DecisionEngine {
+            thresholds,
+            sides: [SideState {
+                level: AlarmLevel::Green,
+                since_ns: 0,
+                last_normalised: None,
+                rate_per_s: 0.0,
+            }; 4],
+            overall: AlarmLevel::Green,
+            phase: None,
+            faults: Faults::default(),
+            override_until_ns: None,
+        }
+    }
+
+    /// The thresholds.
+    pub fn thresholds(&self) -> &Thresholds {
+        &self.thresholds
+    }
+
+    /// Starts (or extends to the full length) a time-limited override.
+    pub fn request_override(&mut self, now_ns: u64, events: &mut impl FnMut(Event)) {
+        let until = now_ns.saturating_add(self.thresholds.override_max_ns);
+        self.override_until_ns = Some(until);
+        events(Event::OverrideStarted { until_ns: until });
+    }
+
+    /// Cancels an active override.
+    pub fn cancel_override(&mut self, events: &mut impl FnMut(Event)) {
+        if self.override_until_ns.take().is_some() {
+            events(Event::OverrideEnded);
+        }
+    }
+
+    fn override_active(&mut self, now_ns: u64, events: &mut impl FnMut(Event)) -> bool {
+        match self.override_until_ns {
+            Some(until) if now_ns < until => true,
+            Some(_) => {
+                self.override_until_ns = None;
+                events(Event::OverrideEnded);
+                false
+            }
+            None => false,
+        }
+    }
+
+    /// Decides one cycle. `assessment` is `None` when the kernel could not assess (a fault
+    /// then must be set in `faults`); `faults` are the input/bus/kernel faults of this cycle.
+    /// Any fault forces fail-safe: red, all movements cut, never green from missing data.
+    pub fn decide(
+        &mut self,
+        now_ns: u64,
+        assessment: Option<&Assessment>,
+        mut faults: Faults,
+        load_cell_cutoff_n: Option<f64>,
+        events: &mut impl FnMut(Event),
+    ) -> Decision {
+        let t = self.thresholds;
+        let override_active = self.override_active(now_ns, events);
+        if assessment.is_none() {
+            faults.node |= Faults::KERNEL_ERROR;
+        }
+        let mut reported = faults;
+        if override_active {
+            reported.node |= Faults::OVERRIDE_ACTIVE;
+        }
+        if reported != self.faults {
+            events(Event::Faults {
+                from: self.faults,
+                to: reported,
+            });
+            self.faults = reported;
+        }
+        let fail_safe = faults.stale != 0
+            || faults.implausible != 0
+            || faults.node & !Faults::OVERRIDE_ACTIVE != 0;
+
+        let mut side_levels = [AlarmLevel::Green; 4];
+        let mut critical = None;
+        let mut ttl_critical = f64::INFINITY;
+        let mut critical_norm = f64::INFINITY;
+        let mut critical_margin = f64::INFINITY;
+        if let Some(a) = assessment {
+            if self.phase != Some(a.phase) {
+                if let Some(from) = self.phase {
+                    events(Event::Phase { from, to: a.phase });
+                }
+                self.phase = Some(a.phase);
+            }
+            for side in Side::ALL {
+                let m = a.side(side);
+                let st = &mut self.sides[side.index()];
+                if !m.present {
+                    st.last_normalised = None;
+                    st.rate_per_s = 0.0;
+                    if rank(st.level) > 0 && now_ns.saturating_sub(st.since_ns) >= t.min_dwell_ns {
+                        st.level = AlarmLevel::Green;
+                        st.since_ns = now_ns;
+                    }
+                    side_levels[side.index()] = st.level;
+                    continue;
+                }
+                let n = m.normalised;
+                // Rate of the normalised margin, first-order filtered.
+                if let Some((t0, n0)) = st.last_normalised {
+                    let dt = (now_ns.saturating_sub(t0)) as f64 * 1e-9;
+                    if dt > 0.0 {
+                        let raw = (n - n0) / dt;
+                        let k = dt / (t.rate_filter_s + dt);
+                        st.rate_per_s += k * (raw - st.rate_per_s);
+                    }
+                }
+                st.last_normalised = Some((now_ns, n));
+                let ttl = if st.rate_per_s < 0.0 && n > 0.0 {
+                    n / -st.rate_per_s
+                } else if n <= 0.0 {
+                    0.0
+                } else {
+                    f64::INFINITY
+                };
+                let mut target = max_level(level_for(n, st.level, &t), level_for_time(ttl, &t));
+                if side == Side::Front {
+                    if let (Some(lc), Some(cut)) = (a.load_cell, load_cell_cutoff_n) {
+                        if lc.measured_n <= cut {
+                            target = AlarmLevel::Red;
+                        } else if lc.measured_n <= cut * t.load_cell_warning_factor {
+                            target = max_level(target, AlarmLevel::Yellow);
+                        }
+                    }
+                }
+                let dwell_done = now_ns.saturating_sub(st.since_ns) >= t.min_dwell_ns;
+                if rank(target) > rank(st.level) || (rank(target) < rank(st.level) && dwell_done) {
+                    st.level = target;
+                    st.since_ns = now_ns;
+                }
+                side_levels[side.index()] = st.level;
+                if n < critical_norm {
+                    critical_norm = n;
+                    critical = Some(side);
+                    ttl_critical = ttl;
+                    critical_margin = m.plane_angle_rad;
+                }
+            }
+        }
+
+        let mut level = side_levels
+            .iter()
+            .copied()
+            .fold(AlarmLevel::Green, max_level);
+        let mut cutoffs = Cutoffs(0);
+        for side in Side::ALL {
+            if side_levels[side.index()] == AlarmLevel::Red {
+                cutoffs = cutoffs | aggravating(side);
+            }
+        }
+        if override_active {
+            cutoffs = Cutoffs(0);
+        }
+        if fail_safe {
+            level = AlarmLevel::Red;
+            cutoffs = if override_active {
+                Cutoffs(Cutoffs::ALL.0 & !FAIL_SAFE_OVERRIDE_ALLOWED.0)
+            } else {
+                Cutoffs::ALL
+            };
+        }
+        if level != self.overall {
+            events(Event::Level {
+                from: self.overall,
+                to: level,
+                axis: critical,
+                normalised: critical_norm,
+                margin_rad: critical_margin,
+                time_to_limit_s: ttl_critical,
+            });
+            self.overall = level;
+        }
+        Decision {
+            t_ns: now_ns,
+            level,
+            side_levels,
+            critical,
+            cutoffs,
+            buzzer: level != AlarmLevel::Green,
+            faults: reported,
+            time_to_limit_s: ttl_critical,
+            override_active,
+            state: if fail_safe {
+                NodeState::FailSafe
+            } else {
+                NodeState::Run
+            },
+        }
+    }
+}

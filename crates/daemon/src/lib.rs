@@ -1,0 +1,12 @@
+//! telestab-daemon: `telestab monitor` — the pipeline from CAN frames to warnings and
+//! cut-off requests, its decision logic, recording, replay and the live loop.
+#![deny(missing_docs)]
+
+pub mod config;
+pub mod decision;
+pub mod pipeline;
+pub mod records;
+
+pub use config::DaemonConfig;
+pub use decision::{Decision, DecisionEngine, Event, Thresholds};
+pub use pipeline::{CycleOutput, Pipeline, PipelineError, PipelineOptions};

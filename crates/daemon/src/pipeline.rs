@@ -1,0 +1,386 @@
+//! The monitor pipeline, sans-IO: frames in → decode → latest value per input with its
+//! freshness → one kernel sample per cycle → `Monitor::step` → decision → status and
+//! heartbeat frames out. The caller owns the clock and the I/O, so the live daemon and the
+//! replay run exactly this code. Allocation-free in steady state (tested).
+//!
+//! Time: every frame and tick carries `t_ns` (ns since the Unix epoch for live buses and
+//! candump logs, the trace's own time for simulator traces). The pipeline's time never goes
+//! backwards: a frame stamped earlier than something already processed is processed at the
+//! latest time seen (`feed` returns the time used), so a recording of what was fed replays
+//! identically.
+
+use telestab_can::{
+    AlarmLevel, Axis, AxlePhase, Codec, DecodeError, Faults, Fed, Frame, Freshness, Heartbeat,
+    Ingest, NodeState, SourceStats, Status, TimedFrame,
+};
+use telestab_kernel::{
+    Assessment, Attitude, AxleMode, Input, KernelError, Machine, Monitor, MonitorConfig, Phase,
+    ReactionModel, Sample, Side,
+};
+
+use crate::decision::{Decision, DecisionEngine, Event, Thresholds};
+
+/// Pipeline options.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PipelineOptions {
+    /// Monitor cycle, ns.
+    pub cycle_ns: u64,
+    /// Rear-axle configuration.
+    pub axle: AxleMode,
+    /// Load-transfer formulation.
+    pub model: ReactionModel,
+    /// Decision thresholds.
+    pub thresholds: Thresholds,
+    /// Length of the key-on self-test, ns.
+    pub self_test_ns: u64,
+}
+
+impl Default for PipelineOptions {
+    fn default() -> PipelineOptions {
+        PipelineOptions {
+            cycle_ns: 10_000_000,
+            axle: AxleMode::Stops,
+            model: ReactionModel::Platform,
+            thresholds: Thresholds::default(),
+            self_test_ns: 400_000_000,
+        }
+    }
+}
+
+/// Everything one cycle produced.
+#[derive(Clone, Copy, Debug)]
+pub struct CycleOutput {
+    /// Cycle time, ns.
+    pub t_ns: u64,
+    /// The sample assessed (`None` when a required input was not fresh).
+    pub sample: Option<Sample>,
+    /// The assessment (`None` on a missing input or a kernel error).
+    pub assessment: Option<Assessment>,
+    /// The kernel's error, if it refused the sample.
+    pub kernel_error: Option<KernelError>,
+    /// The decision.
+    pub decision: Decision,
+    /// The status put on the bus (the self-test pattern during the self-test).
+    pub status: Status,
+    /// Node state on the heartbeat.
+    pub state: NodeState,
+    /// Frames to send this cycle: margins, status, heartbeat (each when due).
+    pub frames: [Option<Frame>; 3],
+}
+
+impl CycleOutput {
+    /// The frames due this cycle.
+    pub fn frames(&self) -> impl Iterator<Item = &Frame> {
+        self.frames.iter().flatten()
+    }
+}
+
+/// The pipeline.
+pub struct Pipeline {
+    ingest: Ingest,
+    monitor: Monitor,
+    decision: DecisionEngine,
+    options: PipelineOptions,
+    mapped: [bool; Input::COUNT],
+    load_cell_cutoff_n: f64,
+    now_ns: u64,
+    first_tick_ns: Option<u64>,
+    last_status_ns: Option<u64>,
+    last_heartbeat_ns: Option<u64>,
+    heartbeat_counter: u8,
+    self_test_failed: bool,
+    bus_faults: u8,
+    last_dropped: u64,
+    overflow_until_ns: u64,
+    cycles: u64,
+}
+
+/// Inputs the monitor cannot do without.
+const REQUIRED: [Input; 4] = [
+    Input::Pitch,
+    Input::Roll,
+    Input::BoomAngle,
+    Input::BoomExtension,
+];
+
+fn axis_of(side: Side) -> Axis {
+    match side {
+        Side::Front => Axis::Front,
+        Side::Rear => Axis::Rear,
+        Side::Left => Axis::Left,
+        Side::Right => Axis::Right,
+    }
+}
+
+fn axle_phase(p: Phase) -> AxlePhase {
+    match p {
+        Phase::PhaseI => AxlePhase::FreePivot,
+        Phase::AtStop => AxlePhase::AtStop,
+        Phase::PhaseII => AxlePhase::PhaseII,
+        Phase::Locked => AxlePhase::Locked,
+    }
+}
+
+/// A pipeline could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The machine or options are invalid for the kernel.
+    #[error("machine: {0}")]
+    Kernel(#[from] KernelError),
+    /// The bus mapping lacks an input the monitor needs.
+    #[error("the machine file's [bus] maps no signal to the required input `{0}`")]
+    Unmapped(Input),
+    /// A cycle of zero length.
+    #[error("the cycle must be longer than 0 ns")]
+    ZeroCycle,
+}
+
+impl Pipeline {
+    /// Builds the pipeline for a machine and its bus codec.
+    pub fn new(
+        machine: Machine,
+        codec: Codec,
+        options: PipelineOptions,
+    ) -> Result<Pipeline, PipelineError> {
+        if options.cycle_ns == 0 {
+            return Err(PipelineError::ZeroCycle);
+        }
+        let mut mapped = [false; Input::COUNT];
+        for input in Input::ALL {
+            mapped[input.index()] = codec.mapping(input).is_some();
+        }
+        for input in REQUIRED {
+            if !mapped[input.index()] {
+                return Err(PipelineError::Unmapped(input));
+            }
+        }
+        let mut config = MonitorConfig::for_machine(&machine, options.axle, options.model)?;
+        config.axle = options.axle;
+        let monitor = Monitor::new(machine, config)?;
+        Ok(Pipeline {
+            ingest: Ingest::new(codec),
+            monitor,
+            decision: DecisionEngine::new(options.thresholds),
+            options,
+            mapped,
+            load_cell_cutoff_n: machine.load_cell.cutoff_n,
+            now_ns: 0,
+            first_tick_ns: None,
+            last_status_ns: None,
+            last_heartbeat_ns: None,
+            heartbeat_counter: 0,
+            self_test_failed: false,
+            bus_faults: 0,
+            last_dropped: 0,
+            overflow_until_ns: 0,
+            cycles: 0,
+        })
+    }
+
+    /// The codec.
+    pub fn codec(&self) -> &Codec {
+        self.ingest.codec()
+    }
+
+    /// The ingest (for its statistics).
+    pub fn ingest(&self) -> &Ingest {
+        &self.ingest
+    }
+
+    /// The options.
+    pub fn options(&self) -> &PipelineOptions {
+        &self.options
+    }
+
+    /// Cycles run.
+    pub fn cycles(&self) -> u64 {
+        self.cycles
+    }
+
+    /// The pipeline's current time, ns.
+    pub fn now_ns(&self) -> u64 {
+        self.now_ns
+    }
+
+    fn advance(&mut self, t_ns: u64) -> u64 {
+        self.now_ns = self.now_ns.max(t_ns);
+        self.now_ns
+    }
+
+    /// Feeds one received frame; returns the time it was processed at and the result.
+    pub fn feed(&mut self, f: &TimedFrame) -> (u64, Result<Fed, DecodeError>) {
+        let t = self.advance(f.t_ns);
+        (t, self.ingest.feed(f.frame.id, f.frame.data(), t))
+    }
+
+    /// Reports the bus health seen by the frame source (bus-off, interface down, drops).
+    pub fn bus_health(&mut self, stats: &SourceStats, t_ns: u64) {
+        let t = self.advance(t_ns);
+        let mut f = 0;
+        if stats.bus_off || !stats.link_up {
+            f |= Faults::BUS_OFF;
+        }
+        if stats.dropped > self.last_dropped {
+            self.last_dropped = stats.dropped;
+            self.overflow_until_ns = t.saturating_add(1_000_000_000);
+        }
+        if t < self.overflow_until_ns {
+            f |= Faults::RX_OVERFLOW;
+        }
+        self.bus_faults = f;
+    }
+
+    /// Reports that a frame could not be sent; during the self-test that fails it.
+    pub fn send_failed(&mut self) {
+        if self.in_self_test(self.now_ns) {
+            self.self_test_failed = true;
+        }
+    }
+
+    /// Requests a time-limited override (logged through `events`).
+    pub fn request_override(&mut self, t_ns: u64, events: &mut impl FnMut(Event)) {
+        let t = self.advance(t_ns);
+        self.decision.request_override(t, events);
+    }
+
+    fn in_self_test(&self, t: u64) -> bool {
+        match self.first_tick_ns {
+            None => true,
+            Some(t0) => t.saturating_sub(t0) < self.options.self_test_ns,
+        }
+    }
+
+    /// Builds the kernel sample from the latest fresh values; records input faults.
+    fn sample(&self, t: u64, faults: &mut Faults) -> Option<Sample> {
+        let snap = self.ingest.snapshot(t);
+        for input in Input::ALL {
+            if !self.mapped[input.index()] {
+                continue;
+            }
+            match snap[input.index()].freshness {
+                Freshness::Fresh | Freshness::Absent => {}
+                Freshness::Stale | Freshness::NeverSeen => faults.set_stale(input),
+                Freshness::Implausible(_) => faults.set_implausible(input),
+            }
+        }
+        let v = |i: Input| snap[i.index()].fresh_value();
+        let opt = |i: Input| if self.mapped[i.index()] { v(i) } else { None };
+        let pitch = v(Input::Pitch)?;
+        let roll = v(Input::Roll)?;
+        let boom = v(Input::BoomAngle)?;
+        let ext = v(Input::BoomExtension)?;
+        let mut s = Sample::at_rest(
+            t,
+            Attitude {
+                pitch_rad: pitch,
+                roll_rad: roll,
+            },
+            boom,
+            ext,
+            0.0,
+        );
+        s.payload_kg = opt(Input::Payload);
+        s.rear_axle_load_n = opt(Input::RearAxleLoad);
+        s.axle_angle_rad = opt(Input::AxleAngle);
+        s.roll_rate_rad_s = opt(Input::RollRate).unwrap_or(0.0);
+        s.pitch_rate_rad_s = opt(Input::PitchRate).unwrap_or(0.0);
+        s.accel_mps2.x = opt(Input::AccelX).unwrap_or(0.0);
+        s.accel_mps2.y = opt(Input::AccelY).unwrap_or(0.0);
+        s.accel_mps2.z = opt(Input::AccelZ).unwrap_or(0.0);
+        // A mapped input that is not fresh leaves the sample unusable.
+        let all_fresh = faults.stale == 0 && faults.implausible == 0;
+        all_fresh.then_some(s)
+    }
+
+    /// Runs one cycle at `t_ns`.
+    pub fn tick(&mut self, t_ns: u64, events: &mut impl FnMut(Event)) -> CycleOutput {
+        let t = self.advance(t_ns);
+        if self.first_tick_ns.is_none() {
+            self.first_tick_ns = Some(t);
+        }
+        self.cycles += 1;
+        let mut faults = Faults::default();
+        faults.node |= self.bus_faults;
+        if self.self_test_failed {
+            faults.node |= Faults::SELF_TEST_FAILED;
+        }
+        let sample = self.sample(t, &mut faults);
+        let (assessment, kernel_error) = match sample {
+            Some(s) => match self.monitor.step(&s) {
+                Ok(a) => (Some(a), None),
+                Err(e) => (None, Some(e)),
+            },
+            None => (None, None),
+        };
+        let decision = self.decision.decide(
+            t,
+            assessment.as_ref(),
+            faults,
+            Some(self.load_cell_cutoff_n),
+            events,
+        );
+        let self_test = self.in_self_test(t);
+        let mut status = Status {
+            margin_rad: [f64::NAN; 4],
+            min_margin: f64::NAN,
+            critical_axis: decision.critical.map(axis_of),
+            alarm: decision.level,
+            axle_phase: assessment.map_or(AxlePhase::FreePivot, |a| axle_phase(a.phase)),
+            cutoffs: decision.cutoffs,
+            buzzer: decision.buzzer,
+            faults: decision.faults,
+        };
+        if let Some(a) = &assessment {
+            for side in Side::ALL {
+                let m = a.side(side);
+                status.margin_rad[side.index()] = if m.present {
+                    m.plane_angle_rad
+                } else {
+                    f64::NAN
+                };
+            }
+            status.min_margin = a.min_normalised;
+        }
+        let state = if self_test {
+            // Key-on self-test: every output exercised in turn.
+            let k = (self.cycles - 1) as u8;
+            status.cutoffs = telestab_can::Cutoffs(1 << (k % 8));
+            status.buzzer = true;
+            status.alarm =
+                [AlarmLevel::Green, AlarmLevel::Yellow, AlarmLevel::Red][(k % 3) as usize];
+            NodeState::SelfTest
+        } else {
+            decision.state
+        };
+        let codec = self.ingest.codec();
+        let due = |last: Option<u64>, period: u64| match last {
+            None => true,
+            Some(l) => t.saturating_sub(l) + self.options.cycle_ns / 2 >= period,
+        };
+        let mut frames = [None; 3];
+        if due(self.last_status_ns, codec.config().status_period_ns) {
+            let [m, s] = codec.encode_status(&status);
+            frames[0] = Some(m);
+            frames[1] = Some(s);
+            self.last_status_ns = Some(t);
+        }
+        if due(self.last_heartbeat_ns, codec.config().heartbeat_period_ns) {
+            frames[2] = Some(codec.encode_heartbeat(&Heartbeat {
+                counter: self.heartbeat_counter,
+                state,
+            }));
+            self.heartbeat_counter = (self.heartbeat_counter + 1) & 0x0F;
+            self.last_heartbeat_ns = Some(t);
+        }
+        CycleOutput {
+            t_ns: t,
+            sample,
+            assessment,
+            kernel_error,
+            decision,
+            status,
+            state,
+            frames,
+        }
+    }
+}

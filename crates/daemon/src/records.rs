@@ -1,0 +1,389 @@
+//! What the daemon records and replays: serde forms of the sample, the assessment and the
+//! decision (the JSON on the `/telestab/sample`, `/telestab/assessment` and
+//! `/telestab/decision` topics), and the digest over the bits of every assessment.
+//!
+//! Non-finite values (an absent side's margin is +∞) are stored as `null` (`None`), so a
+//! record read back equals the record written, bit for bit.
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest as _, Sha256};
+use telestab_can::{AlarmLevel, Cutoffs, Faults, NodeState};
+use telestab_kernel::{Assessment, Input, Sample, Side, Support};
+
+use crate::decision::Decision;
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+/// `/telestab/sample`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SampleRecord {
+    /// Cycle time, ns since the start of the run.
+    pub t_ns: u64,
+    /// Pitch, rad, + nose down.
+    pub pitch_rad: f64,
+    /// Roll, rad, + left side up.
+    pub roll_rad: f64,
+    /// Roll rate, rad/s.
+    pub roll_rate_rad_s: f64,
+    /// Pitch rate, rad/s.
+    pub pitch_rate_rad_s: f64,
+    /// Vehicle acceleration, machine frame, m/s².
+    pub accel_mps2: [f64; 3],
+    /// Boom angle, rad.
+    pub boom_angle_rad: f64,
+    /// Extension, m.
+    pub boom_extension_m: f64,
+    /// Payload, kg (None: estimated from the load cell).
+    pub payload_kg: Option<f64>,
+    /// Load-cell reading, N.
+    pub rear_axle_load_n: Option<f64>,
+    /// Axle angle, rad.
+    pub axle_angle_rad: Option<f64>,
+}
+
+impl SampleRecord {
+    /// From a kernel sample.
+    pub fn new(s: &Sample) -> SampleRecord {
+        SampleRecord {
+            t_ns: s.t_ns,
+            pitch_rad: s.attitude.pitch_rad,
+            roll_rad: s.attitude.roll_rad,
+            roll_rate_rad_s: s.roll_rate_rad_s,
+            pitch_rate_rad_s: s.pitch_rate_rad_s,
+            accel_mps2: [s.accel_mps2.x, s.accel_mps2.y, s.accel_mps2.z],
+            boom_angle_rad: s.boom_angle_rad,
+            boom_extension_m: s.boom_extension_m,
+            payload_kg: s.payload_kg,
+            rear_axle_load_n: s.rear_axle_load_n,
+            axle_angle_rad: s.axle_angle_rad,
+        }
+    }
+}
+
+/// Margins of one side; `None` fields when the support has no edge there.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SideRecord {
+    /// Plane-angle margin, rad.
+    pub plane_angle_rad: Option<f64>,
+    /// Force-angle margin, rad.
+    pub force_angle_rad: Option<f64>,
+    /// Normalised margin.
+    pub normalised: Option<f64>,
+}
+
+/// Load-cell cross-check.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LoadCellRecord {
+    /// Reading, N.
+    pub measured_n: f64,
+    /// Predicted reading, N.
+    pub predicted_n: f64,
+    /// Residual (rear-axle reaction), N.
+    pub residual_n: f64,
+    /// Frontal margin from the cell alone, rad.
+    pub front_margin_rad: f64,
+    /// Payload estimate, kg.
+    pub payload_estimate_kg: Option<f64>,
+    /// Model mismatch flag.
+    pub mismatch: bool,
+}
+
+/// `/telestab/assessment`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AssessmentRecord {
+    /// Cycle time, ns.
+    pub t_ns: u64,
+    /// Platform/chassis tilt from vertical, rad.
+    pub tilt_rad: f64,
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// CG, machine frame, m.
+    pub cg_m: [f64; 3],
+    /// Payload used, kg.
+    pub payload_kg: f64,
+    /// Resultant force at the CG, N.
+    pub force_n: [f64; 3],
+    /// Resultant moment at the CG, N·m.
+    pub moment_nm: [f64; 3],
+    /// Normal reactions `[fr, fl, rr, rl]`, N.
+    pub reactions_n: [f64; 4],
+    /// Rear-axle reaction, N.
+    pub rear_axle_n: f64,
+    /// Lifted tyres `[fr, fl, rr, rl]`.
+    pub lifted: [bool; 4],
+    /// Equilibrium exists.
+    pub equilibrium: bool,
+    /// Rear-axle phase name.
+    pub phase: String,
+    /// Axle angle of a four-tyre support, rad (None: free pivot).
+    pub four_wheel_axle_angle_rad: Option<f64>,
+    /// Support polygon vertices, machine frame, m.
+    pub polygon_m: Vec<[f64; 3]>,
+    /// Margins `[front, rear, left, right]`.
+    pub sides: [SideRecord; 4],
+    /// Critical side name.
+    pub critical: String,
+    /// Its plane-angle margin, rad.
+    pub min_margin_rad: f64,
+    /// Smallest normalised margin.
+    pub min_normalised: Option<f64>,
+    /// SSF.
+    pub ssf: Option<f64>,
+    /// LTR.
+    pub ltr: f64,
+    /// LLTR.
+    pub lltr: f64,
+    /// Stability index.
+    pub si: f64,
+    /// Critical roll angle, rad.
+    pub critical_roll_rad: f64,
+    /// Critical roll rate, rad/s.
+    pub critical_roll_rate_rad_s: f64,
+    /// Load-cell check.
+    pub load_cell: Option<LoadCellRecord>,
+}
+
+impl AssessmentRecord {
+    /// From a kernel assessment and the sample's tilt.
+    pub fn new(a: &Assessment, tilt_rad: f64) -> AssessmentRecord {
+        let side = |s: Side| {
+            let m = a.side(s);
+            SideRecord {
+                plane_angle_rad: finite(m.plane_angle_rad).filter(|_| m.present),
+                force_angle_rad: finite(m.force_angle_rad).filter(|_| m.present),
+                normalised: finite(m.normalised).filter(|_| m.present),
+            }
+        };
+        AssessmentRecord {
+            t_ns: a.t_ns,
+            tilt_rad,
+            mass_kg: a.mass.mass_kg,
+            cg_m: [a.mass.cg_m.x, a.mass.cg_m.y, a.mass.cg_m.z],
+            payload_kg: a.payload_kg,
+            force_n: [a.load.force_n.x, a.load.force_n.y, a.load.force_n.z],
+            moment_nm: [a.load.moment_nm.x, a.load.moment_nm.y, a.load.moment_nm.z],
+            reactions_n: a.reactions.normal_n,
+            rear_axle_n: a.reactions.rear_axle_n,
+            lifted: a.reactions.lifted,
+            equilibrium: a.reactions.equilibrium,
+            phase: a.phase.name().to_string(),
+            four_wheel_axle_angle_rad: match a.support {
+                Support::FreePivot => None,
+                Support::FourWheel { axle_angle_rad } => Some(axle_angle_rad),
+            },
+            polygon_m: a.polygon.points().iter().map(|p| [p.x, p.y, p.z]).collect(),
+            sides: [
+                side(Side::Front),
+                side(Side::Rear),
+                side(Side::Left),
+                side(Side::Right),
+            ],
+            critical: a.critical.name().to_string(),
+            min_margin_rad: a.min_margin_rad,
+            min_normalised: finite(a.min_normalised),
+            ssf: finite(a.indices.ssf),
+            ltr: a.indices.ltr,
+            lltr: a.indices.lltr,
+            si: a.indices.si,
+            critical_roll_rad: a.indices.critical_roll_rad,
+            critical_roll_rate_rad_s: a.indices.critical_roll_rate_rad_s,
+            load_cell: a.load_cell.map(|l| LoadCellRecord {
+                measured_n: l.measured_n,
+                predicted_n: l.predicted_n,
+                residual_n: l.residual_n,
+                front_margin_rad: l.front_margin_from_load_cell_rad,
+                payload_estimate_kg: l.payload_estimate_kg,
+                mismatch: l.mismatch,
+            }),
+        }
+    }
+
+    /// The plane-angle margin of one side.
+    pub fn margin_rad(&self, side: Side) -> Option<f64> {
+        self.sides[side.index()].plane_angle_rad
+    }
+}
+
+/// Level name (`green`, `yellow`, `red`).
+pub fn level_name(l: AlarmLevel) -> &'static str {
+    match l {
+        AlarmLevel::Green => "green",
+        AlarmLevel::Yellow => "yellow",
+        AlarmLevel::Red => "red",
+    }
+}
+
+/// Node state name.
+pub fn state_name(s: NodeState) -> &'static str {
+    match s {
+        NodeState::Init => "init",
+        NodeState::SelfTest => "self_test",
+        NodeState::Run => "run",
+        NodeState::FailSafe => "fail_safe",
+    }
+}
+
+/// Names of the set cut-off bits.
+pub fn cutoff_names(c: Cutoffs) -> Vec<String> {
+    (0..8)
+        .filter(|b| c.0 & (1 << b) != 0)
+        .map(|b| Cutoffs::NAMES[b].to_string())
+        .collect()
+}
+
+/// Names of the active faults (`stale:pitch`, `implausible:boom_angle`, `bus_off`, …).
+pub fn fault_names(f: &Faults) -> Vec<String> {
+    let mut out = Vec::new();
+    for input in Input::ALL {
+        if f.is_stale(input) {
+            out.push(format!("stale:{}", input.name()));
+        }
+        if f.is_implausible(input) {
+            out.push(format!("implausible:{}", input.name()));
+        }
+    }
+    for (b, name) in Faults::NODE_NAMES.iter().enumerate() {
+        if f.node & (1 << b) != 0 {
+            out.push((*name).to_string());
+        }
+    }
+    out
+}
+
+/// `/telestab/decision`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DecisionRecord {
+    /// Cycle time, ns.
+    pub t_ns: u64,
+    /// Overall level.
+    pub level: String,
+    /// Levels `[front, rear, left, right]`.
+    pub side_levels: [String; 4],
+    /// Critical side.
+    pub critical: Option<String>,
+    /// Cut-off bits.
+    pub cutoffs: u8,
+    /// Cut-off names.
+    pub cutoff_names: Vec<String>,
+    /// Buzzer.
+    pub buzzer: bool,
+    /// Fault names.
+    pub faults: Vec<String>,
+    /// Time to limit, s.
+    pub time_to_limit_s: Option<f64>,
+    /// Override active.
+    pub override_active: bool,
+    /// Node state.
+    pub state: String,
+}
+
+impl DecisionRecord {
+    /// From a decision.
+    pub fn new(d: &Decision) -> DecisionRecord {
+        DecisionRecord {
+            t_ns: d.t_ns,
+            level: level_name(d.level).into(),
+            side_levels: d.side_levels.map(|l| level_name(l).to_string()),
+            critical: d.critical.map(|s| s.name().to_string()),
+            cutoffs: d.cutoffs.0,
+            cutoff_names: cutoff_names(d.cutoffs),
+            buzzer: d.buzzer,
+            faults: fault_names(&d.faults),
+            time_to_limit_s: finite(d.time_to_limit_s),
+            override_active: d.override_active,
+            state: state_name(d.state).into(),
+        }
+    }
+}
+
+/// SHA-256 over the bits of every assessment, in order.
+#[derive(Clone, Debug, Default)]
+pub struct AssessmentDigest {
+    hasher: Sha256,
+    count: u64,
+}
+
+impl AssessmentDigest {
+    /// Adds one assessment.
+    pub fn add(&mut self, r: &AssessmentRecord) {
+        let h = &mut self.hasher;
+        let f = |h: &mut Sha256, v: f64| h.update(v.to_bits().to_le_bytes());
+        let o = |h: &mut Sha256, v: Option<f64>| match v {
+            Some(v) => {
+                h.update([1]);
+                h.update(v.to_bits().to_le_bytes());
+            }
+            None => h.update([0]),
+        };
+        h.update(r.t_ns.to_le_bytes());
+        for v in [
+            r.tilt_rad,
+            r.mass_kg,
+            r.payload_kg,
+            r.rear_axle_n,
+            r.min_margin_rad,
+            r.ltr,
+            r.lltr,
+            r.si,
+            r.critical_roll_rad,
+            r.critical_roll_rate_rad_s,
+        ] {
+            f(h, v);
+        }
+        for v in r
+            .cg_m
+            .iter()
+            .chain(&r.force_n)
+            .chain(&r.moment_nm)
+            .chain(&r.reactions_n)
+        {
+            f(h, *v);
+        }
+        for p in &r.polygon_m {
+            for v in p {
+                f(h, *v);
+            }
+        }
+        for s in &r.sides {
+            o(h, s.plane_angle_rad);
+            o(h, s.force_angle_rad);
+            o(h, s.normalised);
+        }
+        o(h, r.min_normalised);
+        o(h, r.ssf);
+        o(h, r.four_wheel_axle_angle_rad);
+        h.update(r.lifted.map(u8::from));
+        h.update([u8::from(r.equilibrium)]);
+        h.update(r.phase.as_bytes());
+        h.update(r.critical.as_bytes());
+        match &r.load_cell {
+            Some(l) => {
+                for v in [
+                    l.measured_n,
+                    l.predicted_n,
+                    l.residual_n,
+                    l.front_margin_rad,
+                ] {
+                    f(h, v);
+                }
+                o(h, l.payload_estimate_kg);
+                h.update([u8::from(l.mismatch)]);
+            }
+            None => h.update([0xFF]),
+        }
+        self.count += 1;
+    }
+
+    /// Assessments added.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Hex digest of everything added so far.
+    pub fn hex(&self) -> String {
+        let d = self.hasher.clone().finalize();
+        d.iter().map(|b| format!("{b:02x}")).collect()
+    }
+}

@@ -1,0 +1,201 @@
+//! A deliberately small CSV reader for the calibration tables: a header row naming the
+//! columns (any order, extra columns ignored), comma-separated cells without quoting, `#`
+//! comment lines and blank lines skipped. Errors name the file, the line and the column.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::MachineError;
+
+/// A parsed table: header and data rows with their 1-based line numbers.
+pub(crate) struct Csv {
+    path: PathBuf,
+    header: Vec<String>,
+    rows: Vec<(usize, Vec<String>)>,
+}
+
+/// One data row, for typed access by column name.
+pub(crate) struct Row<'a> {
+    csv: &'a Csv,
+    line: usize,
+    cells: &'a [String],
+}
+
+impl Csv {
+    /// Reads a file.
+    pub fn load(path: &Path) -> Result<Csv, MachineError> {
+        let text = std::fs::read_to_string(path).map_err(|source| MachineError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Csv::parse(&text, path)
+    }
+
+    /// Parses text; `path` is for messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Csv, MachineError> {
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+        let split = |l: &str| {
+            l.split(',')
+                .map(|c| c.trim().to_string())
+                .collect::<Vec<_>>()
+        };
+        let (_, header) = lines.next().ok_or_else(|| MachineError::Syntax {
+            path: path.to_path_buf(),
+            line: None,
+            message: "empty table: no header row".into(),
+        })?;
+        let header = split(header);
+        let mut rows = Vec::new();
+        for (line, l) in lines {
+            if l.contains('"') {
+                return Err(MachineError::Syntax {
+                    path: path.to_path_buf(),
+                    line: Some(line),
+                    message: "quoted cells are not supported".into(),
+                });
+            }
+            let cells = split(l);
+            if cells.len() != header.len() {
+                return Err(MachineError::Syntax {
+                    path: path.to_path_buf(),
+                    line: Some(line),
+                    message: format!("{} cells, the header has {}", cells.len(), header.len()),
+                });
+            }
+            rows.push((line, cells));
+        }
+        Ok(Csv {
+            path: path.to_path_buf(),
+            header,
+            rows,
+        })
+    }
+
+    /// Fails unless every named column is present.
+    pub fn require(&self, columns: &[&str]) -> Result<(), MachineError> {
+        match columns
+            .iter()
+            .find(|c| !self.header.iter().any(|h| h == *c))
+        {
+            Some(c) => Err(MachineError::Syntax {
+                path: self.path.clone(),
+                line: None,
+                message: format!("missing column `{c}` (header: {})", self.header.join(",")),
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// The data rows.
+    pub fn rows(&self) -> impl Iterator<Item = Row<'_>> {
+        self.rows.iter().map(|(line, cells)| Row {
+            csv: self,
+            line: *line,
+            cells,
+        })
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Row<'_> {
+    fn error(&self, column: &str, message: String) -> MachineError {
+        MachineError::Syntax {
+            path: self.csv.path.clone(),
+            line: Some(self.line),
+            message: format!("column `{column}`: {message}"),
+        }
+    }
+
+    /// The raw text of a cell (columns checked by [`Csv::require`]).
+    pub fn text(&self, column: &str) -> Result<&str, MachineError> {
+        match self.csv.header.iter().position(|h| h == column) {
+            Some(i) => Ok(&self.cells[i]),
+            None => Err(self.error(column, "no such column".into())),
+        }
+    }
+
+    /// A finite number within `[min, max]`.
+    pub fn number(&self, column: &str, min: f64, max: f64) -> Result<f64, MachineError> {
+        let t = self.text(column)?;
+        let v: f64 = t
+            .parse()
+            .map_err(|_| self.error(column, format!("`{t}` is not a number")))?;
+        if !v.is_finite() || v < min || v > max {
+            return Err(self.error(column, format!("{v} is outside [{min}, {max}]")));
+        }
+        Ok(v)
+    }
+
+    /// `true`/`false` (also `1`/`0`, `yes`/`no`).
+    pub fn flag(&self, column: &str) -> Result<bool, MachineError> {
+        match self.text(column)?.to_ascii_lowercase().as_str() {
+            "true" | "1" | "yes" => Ok(true),
+            "false" | "0" | "no" => Ok(false),
+            other => Err(self.error(column, format!("`{other}` is not true or false"))),
+        }
+    }
+
+    /// One of `choices`, returned as its index.
+    pub fn choice(&self, column: &str, choices: &[&str]) -> Result<usize, MachineError> {
+        let t = self.text(column)?;
+        choices.iter().position(|c| *c == t).ok_or_else(|| {
+            self.error(
+                column,
+                format!("`{t}` is not one of {}", choices.join(", ")),
+            )
+        })
+    }
+
+    /// The 1-based line of the row.
+    pub fn line(&self) -> usize {
+        self.line
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_columns_by_name_skipping_comments() {
+        let text = "# comment\n\nb,a,c\n 2 , 1 ,true\n# more\n4,3,no\n";
+        let csv = Csv::parse(text, Path::new("t.csv")).unwrap();
+        csv.require(&["a", "b"]).unwrap();
+        let rows: Vec<_> = csv.rows().collect();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0].number("a", 0.0, 10.0).unwrap(), 1.0);
+        assert_eq!(rows[1].number("b", 0.0, 10.0).unwrap(), 4.0);
+        assert!(rows[0].flag("c").unwrap());
+        assert!(!rows[1].flag("c").unwrap());
+        assert_eq!(rows[1].line(), 6);
+    }
+
+    #[test]
+    fn errors_name_file_line_and_column() {
+        let csv = Csv::parse("a,b\n1,x\n", Path::new("t.csv")).unwrap();
+        let row = csv.rows().next().unwrap();
+        assert_eq!(
+            row.number("b", 0.0, 1.0).unwrap_err().to_string(),
+            "t.csv:2: column `b`: `x` is not a number"
+        );
+        assert_eq!(
+            row.number("a", 2.0, 3.0).unwrap_err().to_string(),
+            "t.csv:2: column `a`: 1 is outside [2, 3]"
+        );
+        assert!(csv
+            .require(&["z"])
+            .unwrap_err()
+            .to_string()
+            .contains("missing column `z`"));
+        let e = Csv::parse("a,b\n1\n", Path::new("t.csv")).err().unwrap();
+        assert_eq!(e.to_string(), "t.csv:2: 1 cells, the header has 2");
+        assert!(Csv::parse("# only\n", Path::new("t.csv")).is_err());
+    }
+}

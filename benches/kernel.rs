@@ -1,1 +1,52 @@
-fn main(){}
+//! `Monitor::step` on the reference machine: mass model → resultant load → reactions (free
+//! pivot, or four tyres with compliance at the stop) → stability pyramid with plane and
+//! force-angle margins → indices → load-cell cross-check. Seeded, varied inputs.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use nalgebra::Vector3;
+use telestab_kernel::{Attitude, AxleMode, Monitor, MonitorConfig, ReactionModel, Sample};
+use telestab_machine::MachineFile;
+
+fn samples(n: usize) -> Vec<Sample> {
+    // A small deterministic generator (xorshift): no rand dependency, same inputs every run.
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|k| {
+            let att = Attitude { pitch_rad: 0.3 * (next() - 0.5), roll_rad: 0.5 * (next() - 0.5) };
+            let mut s = Sample::at_rest(k as u64 * 10_000_000, att, -0.17 + 1.2 * next(), 1.24 * next(), 1600.0 * next());
+            s.accel_mps2 = Vector3::new(4.0 * (next() - 0.5), 2.0 * (next() - 0.5), 0.0);
+            s.roll_rate_rad_s = 0.2 * (next() - 0.5);
+            s.rear_axle_load_n = Some(2000.0 + 4000.0 * next());
+            s
+        })
+        .collect()
+}
+
+fn bench_step(c: &mut Criterion) {
+    let machine = MachineFile::reference().machine().expect("reference machine has a mass model");
+    let inputs = samples(1024);
+    for (name, axle) in [("free", AxleMode::Free), ("stops", AxleMode::Stops), ("locked", AxleMode::Locked)] {
+        let config = MonitorConfig::for_machine(&machine, axle, ReactionModel::Platform).unwrap();
+        c.bench_function(&format!("monitor_step_{name}"), |b| {
+            let mut i = 0usize;
+            let mut mon = Monitor::new(machine, config).unwrap();
+            b.iter(|| {
+                let mut s = inputs[i % inputs.len()];
+                s.t_ns = i as u64;
+                i += 1;
+                black_box(mon.step(black_box(&s)).ok())
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench_step);
+criterion_main!(benches);

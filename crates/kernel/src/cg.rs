@@ -122,7 +122,7 @@ impl BoomModel {
     /// `(u, n)`: boom axis and boom normal for a measured angle.
     pub fn axes(&self, measured_rad: f64) -> (Vector3<f64>, Vector3<f64>) {
         let t = self.effective_angle_rad(measured_rad);
-        let (s, c) = (libm::sin(t), libm::cos(t));
+        let (s, c) = libm::sincos(t);
         (Vector3::new(c, 0.0, s), Vector3::new(-s, 0.0, c))
     }
 

@@ -9,7 +9,7 @@
 //!
 //! Same inputs, same outputs, bit for bit: time is passed in, nothing is read from the world.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Point3, Rotation3, Vector3};
 
 use crate::cg::MassModel;
 use crate::cg::MassState;
@@ -398,72 +398,75 @@ impl Monitor {
     }
 
     /// Reactions for one mass state under the sample's loading and a support.
-    fn reactions_for(
-        &self,
-        s: &Sample,
-        mass: &MassState,
-        support: Support,
-    ) -> Result<(Load, Reactions), KernelError> {
-        let load = resultant_load(
+    fn load_for(&self, s: &Sample, mass: &MassState) -> Load {
+        resultant_load(
             mass.mass_kg,
             &mass.cg_m,
             &s.attitude.down_in_machine(),
             &s.accel_mps2,
             s.functional(),
-        );
-        let r = reactions(
-            &self.geometry,
-            &self.tyres,
-            &mass.cg_m,
-            &load,
-            &s.attitude.global_from_machine(),
-            support,
-            self.config.model,
-        )?;
-        Ok((load, r))
+        )
     }
 
-    /// Support and phase for the sample: measured axle angle, or inferred from the free-pivot
-    /// reactions when there is no sensor.
-    fn support_and_phase(
+    /// Reactions for one mass state under a load and a support. The paper model needs the
+    /// global frame; the platform model does not, and skips building it.
+    fn reactions_under(
         &self,
         s: &Sample,
         mass: &MassState,
-    ) -> Result<(Support, Phase), KernelError> {
+        load: &Load,
+        support: Support,
+    ) -> Result<Reactions, KernelError> {
+        let global_from_machine = match self.config.model {
+            ReactionModel::Paper => s.attitude.global_from_machine(),
+            ReactionModel::Platform => Rotation3::identity(),
+        };
+        reactions(
+            &self.geometry,
+            &self.tyres,
+            &mass.cg_m,
+            load,
+            &global_from_machine,
+            support,
+            self.config.model,
+        )
+    }
+
+    /// Support, phase and reactions for the sample: the axle angle when measured, else inferred
+    /// from the free-pivot reactions (a front tyre that would have to pull means the chassis
+    /// has rolled about V1 onto the stop).
+    fn support_phase_reactions(
+        &self,
+        s: &Sample,
+        mass: &MassState,
+        load: &Load,
+    ) -> Result<(Support, Phase, Reactions), KernelError> {
         let stop = self.geometry.axle_stop_rad;
-        match self.config.axle {
-            AxleMode::Free => Ok((Support::FreePivot, Phase::PhaseI)),
-            AxleMode::Locked => Ok((
-                Support::FourWheel {
-                    axle_angle_rad: 0.0,
-                },
-                Phase::Locked,
-            )),
-            AxleMode::Stops => {
-                let at_stop_angle = match s.axle_angle_rad {
-                    Some(a) if libm::fabs(a) >= stop - self.config.stop_band_rad => {
-                        Some(a.clamp(-stop, stop))
-                    }
-                    Some(_) => None,
-                    None => {
-                        let (_, r) = self.reactions_for(s, mass, Support::FreePivot)?;
-                        // A front tyre that would have to pull: the chassis has rolled about V1
-                        // onto the stop (FL lifting = right tip = chassis left side up = +angle).
-                        if r.normal_n[1] < 0.0 && r.normal_n[1] <= r.normal_n[0] {
-                            Some(stop)
-                        } else if r.normal_n[0] < 0.0 {
-                            Some(-stop)
-                        } else {
-                            None
-                        }
-                    }
-                };
-                match at_stop_angle {
-                    None => Ok((Support::FreePivot, Phase::PhaseI)),
-                    Some(a) => Ok((Support::FourWheel { axle_angle_rad: a }, Phase::AtStop)),
+        let four = |a: f64| Support::FourWheel { axle_angle_rad: a };
+        let (support, phase) = match self.config.axle {
+            AxleMode::Free => (Support::FreePivot, Phase::PhaseI),
+            AxleMode::Locked => (four(0.0), Phase::Locked),
+            AxleMode::Stops => match s.axle_angle_rad {
+                Some(a) if libm::fabs(a) >= stop - self.config.stop_band_rad => {
+                    (four(a.clamp(-stop, stop)), Phase::AtStop)
                 }
-            }
-        }
+                Some(_) => (Support::FreePivot, Phase::PhaseI),
+                None => {
+                    let r = self.reactions_under(s, mass, load, Support::FreePivot)?;
+                    // FL lifting = right tip = chassis left side up = + axle angle.
+                    let angle = if r.normal_n[1] < 0.0 && r.normal_n[1] <= r.normal_n[0] {
+                        stop
+                    } else if r.normal_n[0] < 0.0 {
+                        -stop
+                    } else {
+                        return Ok((Support::FreePivot, Phase::PhaseI, r));
+                    };
+                    (four(angle), Phase::AtStop)
+                }
+            },
+        };
+        let r = self.reactions_under(s, mass, load, support)?;
+        Ok((support, phase, r))
     }
 
     fn payload_estimate(&self, s: &Sample, reading_n: f64) -> Result<f64, KernelError> {
@@ -477,8 +480,12 @@ impl Monitor {
         };
         let s0 = m.state(s.boom_angle_rad, s.boom_extension_m, 0.0)?;
         let s1 = m.state(s.boom_angle_rad, s.boom_extension_m, p1)?;
-        let r0 = self.reactions_for(s, &s0, support)?.1.rear_axle_n;
-        let r1 = self.reactions_for(s, &s1, support)?.1.rear_axle_n;
+        let r0 = self
+            .reactions_under(s, &s0, &self.load_for(s, &s0), support)?
+            .rear_axle_n;
+        let r1 = self
+            .reactions_under(s, &s1, &self.load_for(s, &s1), support)?
+            .rear_axle_n;
         let slope = (r1 - r0) / p1;
         if !(libm::fabs(slope) > 1e-9) {
             return Err(KernelError::Singular);
@@ -524,8 +531,8 @@ impl Monitor {
         payload_estimated: bool,
     ) -> Result<Assessment, KernelError> {
         let g = &self.geometry;
-        let (support, mut phase) = self.support_and_phase(s, mass)?;
-        let (load, reactions) = self.reactions_for(s, mass, support)?;
+        let load = self.load_for(s, mass);
+        let (support, mut phase, reactions) = self.support_phase_reactions(s, mass, &load)?;
         let polygon = match support {
             Support::FreePivot => g.free_pivot_triangle(),
             Support::FourWheel { axle_angle_rad } => {
@@ -617,7 +624,9 @@ impl Monitor {
                     b
                 };
                 let (xg, zg) = (mass.cg_m.x, mass.cg_m.z);
-                let front_margin = libm::atan2(b - xg, zg) - libm::atan2(x_cp - xg, zg);
+                // atan2(b − x_G, z_G) − atan2(x_cp − x_G, z_G) as one atan2.
+                let (u, v) = (b - xg, x_cp - xg);
+                let front_margin = libm::atan2(zg * (u - v), zg * zg + u * v);
                 Some(LoadCellCheck {
                     measured_n: reading,
                     predicted_n: predicted,

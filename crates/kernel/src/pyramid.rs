@@ -40,6 +40,19 @@ pub struct Face {
     pub axis_point: Point3<f64>,
 }
 
+impl Face {
+    const EMPTY: Face = Face {
+        side: Side::Front,
+        ends: (ContactId::Pivot, ContactId::Pivot),
+        plane: [0.0; 4],
+        plane_angle_rad: 0.0,
+        force_angle_rad: 0.0,
+        lever_m: 0.0,
+        axis: Vector3::new(0.0, 0.0, 0.0),
+        axis_point: Point3::new(0.0, 0.0, 0.0),
+    };
+}
+
 /// All faces of one pyramid.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pyramid {
@@ -119,9 +132,8 @@ impl Pyramid {
             return Err(KernelError::CgBelowSupport);
         }
         let centroid = polygon.centroid();
-        let first = face_for_edge(&polygon.edge(0), &centroid, cg_m, load)?;
-        let mut faces = [first; MAX_CONTACTS];
-        for (i, face) in faces.iter_mut().enumerate().take(polygon.len()).skip(1) {
+        let mut faces = [Face::EMPTY; MAX_CONTACTS];
+        for (i, face) in faces.iter_mut().enumerate().take(polygon.len()) {
             *face = face_for_edge(&polygon.edge(i), &centroid, cg_m, load)?;
         }
         Ok(Pyramid {

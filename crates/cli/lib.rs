@@ -2,3 +2,5 @@
 
 pub mod assess;
 pub mod calibrate;
+pub mod decode;
+pub mod monitor;

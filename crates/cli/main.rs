@@ -6,6 +6,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use telestab::assess::{self, AssessArgs, TiltLimitArgs};
 use telestab::calibrate::{self, CalibrateArgs};
+use telestab::decode::{self, DecodeArgs};
+use telestab::monitor::{self, MonitorArgs};
 
 /// telestab: real-time onboard stability monitor for telehandlers.
 #[derive(Parser, Debug)]
@@ -23,6 +25,10 @@ enum Command {
     TiltLimit(TiltLimitArgs),
     /// Refit the mass model (and load cell) from measured CGs; write a new machine file.
     Calibrate(CalibrateArgs),
+    /// Decode a candump log with a DBC: every message with its signals.
+    Decode(DecodeArgs),
+    /// The ECU daemon: SocketCAN in, warnings and cut-off requests out; or --replay a trace.
+    Monitor(MonitorArgs),
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -32,12 +38,23 @@ fn run(cli: Cli) -> Result<(), String> {
         Command::Assess(a) => assess::run_assess(&a, &mut out),
         Command::TiltLimit(a) => assess::run_tilt_limit(&a, &mut out),
         Command::Calibrate(a) => calibrate::run(&a, &mut out),
+        Command::Decode(a) => decode::run(&a, &mut out),
+        Command::Monitor(a) => monitor::run(&a, &mut out),
     };
     let _ = out.flush();
     result
 }
 
 fn main() -> ExitCode {
+    // One line per event on stderr, journald-friendly (no colour when not a terminal).
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("TELESTAB_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

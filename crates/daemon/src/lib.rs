@@ -4,8 +4,12 @@
 
 pub mod config;
 pub mod decision;
+pub mod live;
+pub mod notify;
 pub mod pipeline;
+pub mod recorder;
 pub mod records;
+pub mod replay;
 
 pub use config::DaemonConfig;
 pub use decision::{Decision, DecisionEngine, Event, Thresholds};

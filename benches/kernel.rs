@@ -20,8 +20,17 @@ fn samples(n: usize) -> Vec<Sample> {
     };
     (0..n)
         .map(|k| {
-            let att = Attitude { pitch_rad: 0.3 * (next() - 0.5), roll_rad: 0.5 * (next() - 0.5) };
-            let mut s = Sample::at_rest(k as u64 * 10_000_000, att, -0.17 + 1.2 * next(), 1.24 * next(), 1600.0 * next());
+            let att = Attitude {
+                pitch_rad: 0.3 * (next() - 0.5),
+                roll_rad: 0.5 * (next() - 0.5),
+            };
+            let mut s = Sample::at_rest(
+                k as u64 * 10_000_000,
+                att,
+                -0.17 + 1.2 * next(),
+                1.24 * next(),
+                1600.0 * next(),
+            );
             s.accel_mps2 = Vector3::new(4.0 * (next() - 0.5), 2.0 * (next() - 0.5), 0.0);
             s.roll_rate_rad_s = 0.2 * (next() - 0.5);
             s.rear_axle_load_n = Some(2000.0 + 4000.0 * next());
@@ -31,9 +40,15 @@ fn samples(n: usize) -> Vec<Sample> {
 }
 
 fn bench_step(c: &mut Criterion) {
-    let machine = MachineFile::reference().machine().expect("reference machine has a mass model");
+    let machine = MachineFile::reference()
+        .machine()
+        .expect("reference machine has a mass model");
     let inputs = samples(1024);
-    for (name, axle) in [("free", AxleMode::Free), ("stops", AxleMode::Stops), ("locked", AxleMode::Locked)] {
+    for (name, axle) in [
+        ("free", AxleMode::Free),
+        ("stops", AxleMode::Stops),
+        ("locked", AxleMode::Locked),
+    ] {
         let config = MonitorConfig::for_machine(&machine, axle, ReactionModel::Platform).unwrap();
         c.bench_function(&format!("monitor_step_{name}"), |b| {
             let mut i = 0usize;

@@ -10,6 +10,7 @@ pub mod pipeline;
 pub mod recorder;
 pub mod records;
 pub mod replay;
+pub mod synthetic;
 
 pub use config::DaemonConfig;
 pub use decision::{Decision, DecisionEngine, Event, Thresholds};

@@ -1,0 +1,469 @@
+//! The `[bus]` section of the machine file: which DBC, which DBC signal feeds which kernel
+//! input, how to convert it to SI, how often it comes and what is plausible. Parsed as typed
+//! serde structs from the whole machine file (other top-level tables are ignored), then
+//! validated into SI units with ranges checked. Names are checked against the DBC when the
+//! [`crate::Codec`] is built.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use telestab_kernel::Input;
+use toml::Spanned;
+
+use crate::error::{ConfigError, MappingProblem};
+
+/// The whole machine file, as far as this crate is concerned.
+#[derive(Deserialize)]
+struct MachineFile {
+    bus: Option<BusSection>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BusSection {
+    dbc: Spanned<String>,
+    #[serde(default = "default_interface")]
+    interface: String,
+    node_address: Spanned<u8>,
+    #[serde(default = "default_status_period")]
+    status_period_ms: Spanned<f64>,
+    #[serde(default = "default_heartbeat_period")]
+    heartbeat_period_ms: Spanned<f64>,
+    #[serde(default)]
+    absent_inputs: Vec<Spanned<String>>,
+    #[serde(default)]
+    sources: BTreeMap<String, Spanned<u8>>,
+    inputs: Spanned<BTreeMap<String, Spanned<InputEntry>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct InputEntry {
+    message: Spanned<String>,
+    signal: Spanned<String>,
+    #[serde(default = "one")]
+    scale: f64,
+    #[serde(default)]
+    offset: f64,
+    period_ms: f64,
+    max_age_ms: Option<f64>,
+    min: f64,
+    max: f64,
+    max_rate: f64,
+    quality: Option<QualityEntry>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct QualityEntry {
+    signal: Spanned<String>,
+    accept: Vec<u8>,
+}
+
+fn default_interface() -> String {
+    "can0".to_string()
+}
+fn default_status_period() -> Spanned<f64> {
+    Spanned::new(0..0, 10.0)
+}
+fn default_heartbeat_period() -> Spanned<f64> {
+    Spanned::new(0..0, 100.0)
+}
+fn one() -> f64 {
+    1.0
+}
+
+/// A same-message status signal that qualifies an input (e.g. a J1939 figure of merit).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Quality {
+    /// Signal name in the same DBC message.
+    pub signal: String,
+    /// Raw values meaning "measurement valid" (each below 64).
+    pub accept: Vec<u8>,
+    /// Line in the machine file.
+    pub line: usize,
+}
+
+/// How one kernel input is fed from the bus, validated, SI.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputMapping {
+    /// The kernel input.
+    pub input: Input,
+    /// DBC message name.
+    pub message: String,
+    /// DBC signal name in that message.
+    pub signal: String,
+    /// SI value = DBC physical value × `scale` + `offset` (e.g. deg → rad: π/180).
+    pub scale: f64,
+    /// See `scale`; in the input's SI unit.
+    pub offset: f64,
+    /// Nominal period, ns.
+    pub period_ns: u64,
+    /// Older than this the input is stale, ns (default 3 periods).
+    pub max_age_ns: u64,
+    /// Plausible minimum, SI.
+    pub min: f64,
+    /// Plausible maximum, SI.
+    pub max: f64,
+    /// Largest plausible rate of change, SI unit per second.
+    pub max_rate: f64,
+    /// Optional qualifier signal.
+    pub quality: Option<Quality>,
+    /// Line of `[bus.inputs.<name>]` in the machine file.
+    pub line: usize,
+    /// Lines of the `message` and `signal` values.
+    pub(crate) message_line: usize,
+    pub(crate) signal_line: usize,
+}
+
+impl InputMapping {
+    /// DBC physical value → SI.
+    #[inline]
+    pub fn to_si(&self, physical: f64) -> f64 {
+        physical * self.scale + self.offset
+    }
+
+    /// SI → DBC physical value.
+    #[inline]
+    pub fn from_si(&self, si: f64) -> f64 {
+        (si - self.offset) / self.scale
+    }
+}
+
+/// The validated `[bus]` section.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BusConfig {
+    /// The machine file it came from.
+    pub machine_file: PathBuf,
+    /// The DBC file, resolved relative to the machine file's folder.
+    pub dbc: PathBuf,
+    /// SocketCAN interface name.
+    pub interface: String,
+    /// telestab's J1939 source address, used for its output messages.
+    pub node_address: u8,
+    /// Status message period, ns.
+    pub status_period_ns: u64,
+    /// Heartbeat period, ns.
+    pub heartbeat_period_ns: u64,
+    /// Per input, by [`Input::index`]: how it is fed, `None` when listed in `absent_inputs`.
+    pub inputs: [Option<InputMapping>; Input::COUNT],
+    /// J1939 messages accepted only from (and sent as) a given source address:
+    /// (message name, address, line).
+    pub sources: Vec<(String, u8, usize)>,
+    /// Line of the `dbc` entry.
+    pub(crate) dbc_line: usize,
+}
+
+impl BusConfig {
+    /// Reads the `[bus]` section of a machine file.
+    pub fn load(machine_file: &Path) -> Result<BusConfig, ConfigError> {
+        let text = std::fs::read_to_string(machine_file).map_err(|source| ConfigError::Io {
+            path: machine_file.to_path_buf(),
+            source,
+        })?;
+        BusConfig::from_machine_toml(&text, machine_file)
+    }
+
+    /// Parses the `[bus]` section from the whole machine file text; `path` names the file in
+    /// errors and anchors the relative DBC path.
+    pub fn from_machine_toml(text: &str, path: &Path) -> Result<BusConfig, ConfigError> {
+        let line_of = |offset: usize| line_at(text, offset);
+        let file: MachineFile = toml::from_str(text).map_err(|e| ConfigError::Toml {
+            path: path.to_path_buf(),
+            line: e.span().map_or(0, |s| line_of(s.start)),
+            message: e.message().trim().to_string(),
+        })?;
+        let bus = file.bus.ok_or_else(|| ConfigError::NoBus {
+            path: path.to_path_buf(),
+        })?;
+        let problem = |line: usize, key: String, problem: MappingProblem| ConfigError::Mapping {
+            path: path.to_path_buf(),
+            line,
+            key,
+            problem,
+        };
+        let period = |v: &Spanned<f64>, key: &str, field: &'static str| {
+            ms_to_ns(*v.get_ref()).ok_or_else(|| {
+                problem(
+                    line_of(v.span().start),
+                    key.to_string(),
+                    MappingProblem::OutOfRange {
+                        field,
+                        expected: "a finite number of milliseconds above 0",
+                    },
+                )
+            })
+        };
+        let status_period_ns = period(
+            &bus.status_period_ms,
+            "status_period_ms",
+            "status_period_ms",
+        )?;
+        let heartbeat_period_ns = period(
+            &bus.heartbeat_period_ms,
+            "heartbeat_period_ms",
+            "heartbeat_period_ms",
+        )?;
+
+        let mut absent = [false; Input::COUNT];
+        for name in &bus.absent_inputs {
+            let line = line_of(name.span().start);
+            let input = Input::from_name(name.get_ref()).ok_or_else(|| {
+                problem(
+                    line,
+                    "absent_inputs".into(),
+                    MappingProblem::UnknownInput(name.get_ref().clone()),
+                )
+            })?;
+            absent[input.index()] = true;
+        }
+
+        let mut inputs: [Option<InputMapping>; Input::COUNT] = Default::default();
+        for (name, entry) in bus.inputs.get_ref() {
+            let line = line_of(entry.span().start);
+            let key = format!("inputs.{name}");
+            let input = Input::from_name(name).ok_or_else(|| {
+                problem(
+                    line,
+                    key.clone(),
+                    MappingProblem::UnknownInput(name.clone()),
+                )
+            })?;
+            if absent[input.index()] {
+                return Err(problem(line, key, MappingProblem::MappedAndAbsent(input)));
+            }
+            let e = entry.get_ref();
+            let bad = |field: &'static str, expected: &'static str| {
+                problem(
+                    line,
+                    key.clone(),
+                    MappingProblem::OutOfRange { field, expected },
+                )
+            };
+            if !(e.scale.is_finite() && e.scale != 0.0) {
+                return Err(bad("scale", "finite and non-zero"));
+            }
+            if !e.offset.is_finite() {
+                return Err(bad("offset", "finite"));
+            }
+            let period_ns = ms_to_ns(e.period_ms)
+                .ok_or_else(|| bad("period_ms", "a finite number of milliseconds above 0"))?;
+            let max_age_ns = match e.max_age_ms {
+                None => period_ns.saturating_mul(3),
+                Some(ms) => ms_to_ns(ms)
+                    .filter(|&ns| ns >= period_ns)
+                    .ok_or_else(|| bad("max_age_ms", "at least period_ms"))?,
+            };
+            if !(e.min.is_finite() && e.max.is_finite() && e.min < e.max) {
+                return Err(bad("min", "finite and below max"));
+            }
+            if !(e.max_rate.is_finite() && e.max_rate > 0.0) {
+                return Err(bad("max_rate", "finite and above 0 (SI unit per second)"));
+            }
+            let quality = match &e.quality {
+                None => None,
+                Some(q) => {
+                    if q.accept.is_empty() || q.accept.iter().any(|&v| v >= 64) {
+                        return Err(bad(
+                            "quality.accept",
+                            "a non-empty list of raw values below 64",
+                        ));
+                    }
+                    Some(Quality {
+                        signal: q.signal.get_ref().clone(),
+                        accept: q.accept.clone(),
+                        line: line_of(q.signal.span().start),
+                    })
+                }
+            };
+            inputs[input.index()] = Some(InputMapping {
+                input,
+                message: e.message.get_ref().clone(),
+                signal: e.signal.get_ref().clone(),
+                scale: e.scale,
+                offset: e.offset,
+                period_ns,
+                max_age_ns,
+                min: e.min,
+                max: e.max,
+                max_rate: e.max_rate,
+                quality,
+                line,
+                message_line: line_of(e.message.span().start),
+                signal_line: line_of(e.signal.span().start),
+            });
+        }
+        for input in Input::ALL {
+            if inputs[input.index()].is_none() && !absent[input.index()] {
+                return Err(problem(
+                    line_of(bus.inputs.span().start),
+                    "inputs".into(),
+                    MappingProblem::Missing(input),
+                ));
+            }
+        }
+        let sources = bus
+            .sources
+            .iter()
+            .map(|(name, sa)| (name.clone(), *sa.get_ref(), line_of(sa.span().start)))
+            .collect();
+        let base = path.parent().unwrap_or(Path::new(""));
+        Ok(BusConfig {
+            machine_file: path.to_path_buf(),
+            dbc: base.join(bus.dbc.get_ref()),
+            interface: bus.interface,
+            node_address: *bus.node_address.get_ref(),
+            status_period_ns,
+            heartbeat_period_ns,
+            inputs,
+            sources,
+            dbc_line: line_of(bus.dbc.span().start),
+        })
+    }
+
+    /// The mapping of one input, `None` when absent.
+    pub fn input(&self, input: Input) -> Option<&InputMapping> {
+        self.inputs[input.index()].as_ref()
+    }
+}
+
+fn ms_to_ns(ms: f64) -> Option<u64> {
+    (ms.is_finite() && ms > 0.0 && ms < 1.0e9).then(|| (ms * 1.0e6).round() as u64)
+}
+
+/// 1-based line of a byte offset.
+pub(crate) fn line_at(text: &str, offset: usize) -> usize {
+    let end = offset.min(text.len());
+    text.as_bytes()[..end]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// The reference machine's `[bus]` section, as shipped for machines/reference.toml.
+    pub(crate) const REFERENCE_BUS: &str = include_str!("../dbc/reference-bus.toml");
+
+    /// A machine file around the reference `[bus]` section, with other tables the crate must
+    /// ignore, placed next to the DBC.
+    pub(crate) fn reference_machine() -> String {
+        format!(
+            "[geometry]\nwheelbase_m = 2.9\n\n[mass]\nchassis_kg = 7000.0\n\n{}",
+            REFERENCE_BUS.replace(
+                "dbc = \"../crates/can/dbc/telehandler.dbc\"",
+                "dbc = \"telehandler.dbc\""
+            )
+        )
+    }
+
+    pub(crate) fn reference_config() -> BusConfig {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("dbc/reference.toml");
+        BusConfig::from_machine_toml(&reference_machine(), &path).unwrap()
+    }
+
+    #[test]
+    fn reference_bus_section_parses_into_si() {
+        let c = reference_config();
+        assert_eq!(c.node_address, 0x2A);
+        assert_eq!(c.interface, "can0");
+        assert_eq!(c.status_period_ns, 10_000_000);
+        assert!(c.dbc.ends_with("dbc/telehandler.dbc"));
+        let pitch = c.input(Input::Pitch).unwrap();
+        assert_eq!(pitch.message, "SSI2");
+        assert_eq!(pitch.period_ns, 10_000_000);
+        assert_eq!(pitch.max_age_ns, 30_000_000);
+        assert!((pitch.to_si(1.0) + core::f64::consts::PI / 180.0).abs() < 1e-15);
+        assert!((pitch.from_si(pitch.to_si(12.5)) - 12.5).abs() < 1e-12);
+        let speed = c.input(Input::VehicleSpeed).unwrap();
+        assert!((speed.to_si(36.0) - 10.0).abs() < 1e-12);
+        assert_eq!(speed.max_age_ns, 300_000_000);
+        for input in Input::ALL {
+            assert!(c.input(input).is_some(), "{input} mapped in the reference");
+        }
+        // The shipped text points at the DBC relative to machines/.
+        assert!(REFERENCE_BUS.contains("dbc = \"../crates/can/dbc/telehandler.dbc\""));
+    }
+
+    fn with_bus(bus: &str) -> Result<BusConfig, ConfigError> {
+        BusConfig::from_machine_toml(&format!("[mass]\nx = 1\n\n{bus}"), Path::new("m.toml"))
+    }
+
+    const MINIMAL: &str = "[bus]\ndbc = \"a.dbc\"\nnode_address = 42\nabsent_inputs = [\"pitch\", \"roll\", \"roll_rate\", \"pitch_rate\", \"accel_x\", \"accel_y\", \"accel_z\", \"boom_angle\", \"boom_extension\", \"payload\", \"rear_axle_load\", \"axle_angle\"]\n\n[bus.inputs.vehicle_speed]\nmessage = \"CCVS1\"\nsignal = \"WheelBasedVehicleSpeed\"\nscale = 0.2777777777777778\nperiod_ms = 100\nmin = 0.0\nmax = 12.0\nmax_rate = 10.0\n";
+
+    #[test]
+    fn absent_inputs_and_defaults() {
+        let c = with_bus(MINIMAL).unwrap();
+        assert!(c.input(Input::Pitch).is_none());
+        assert_eq!(c.heartbeat_period_ns, 100_000_000);
+        assert_eq!(c.dbc, PathBuf::from("a.dbc"));
+    }
+
+    #[test]
+    fn missing_input_is_named() {
+        let text = MINIMAL.replace("\"axle_angle\"]", "]");
+        let err = with_bus(&text.replace(", ]", "]")).unwrap_err();
+        assert!(
+            err.to_string().contains("input `axle_angle` is not mapped"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn bad_values_name_line_key_and_rule() {
+        let err = with_bus(&MINIMAL.replace("max_rate = 10.0", "max_rate = -1.0")).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "m.toml:9: bus.inputs.vehicle_speed: `max_rate` must be finite and above 0 (SI unit per second)"
+        );
+        let err = with_bus(&MINIMAL.replace("min = 0.0", "min = 20.0")).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("`min` must be finite and below max"),
+            "{err}"
+        );
+        let err = with_bus(&MINIMAL.replace("period_ms = 100", "period_ms = 100\nmax_age_ms = 50"))
+            .unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("`max_age_ms` must be at least period_ms"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn unknown_keys_and_inputs_are_errors_with_lines() {
+        let err = with_bus(&MINIMAL.replace("max_rate = 10.0", "max_rate = 10.0\nmax_rat = 3"))
+            .unwrap_err();
+        match &err {
+            ConfigError::Toml { line, message, .. } => {
+                assert_eq!(*line, 17);
+                assert!(message.contains("max_rat"), "{message}");
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+        let err =
+            with_bus(&MINIMAL.replace("inputs.vehicle_speed", "inputs.vehicle_sped")).unwrap_err();
+        assert!(
+            err.to_string().starts_with(
+                "m.toml:9: bus.inputs.vehicle_sped: `vehicle_sped` is not a kernel input"
+            ),
+            "{err}"
+        );
+        let err = with_bus("[bus]\ndbc = 3\n").unwrap_err();
+        assert!(matches!(err, ConfigError::Toml { line: 5, .. }), "{err}");
+        let err = BusConfig::from_machine_toml("[mass]\nx = 1\n", Path::new("m.toml")).unwrap_err();
+        assert!(matches!(err, ConfigError::NoBus { .. }));
+    }
+
+    #[test]
+    fn node_address_must_fit_a_byte() {
+        let err =
+            with_bus(&MINIMAL.replace("node_address = 42", "node_address = 300")).unwrap_err();
+        assert!(matches!(err, ConfigError::Toml { line: 6, .. }), "{err}");
+    }
+}

@@ -32,6 +32,8 @@ fi
 
 VM="$ROOT/target/vcanvm"
 bash "$ROOT/scripts/vcan-vm/prepare-vm.sh" "$VM"
+# hil-tests.sh shares the packages and the VM.
+if [ "${1:-}" = "--prepare-only" ]; then exit 0; fi
 
 # The guest only sees this repository: the test binary must be built inside it.
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"

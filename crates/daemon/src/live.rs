@@ -131,6 +131,9 @@ pub fn peak_rss_kb() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// Most frames read before a cycle runs (a saturated 1 Mbit/s bus delivers ≈ 200 per 10 ms).
+pub const MAX_DRAIN_PER_CYCLE: usize = 2_000;
+
 /// Signals the loop listens to.
 pub struct Controls<'a> {
     /// Set on SIGTERM/SIGINT: stop after finishing the recording.
@@ -148,6 +151,26 @@ fn log_event(t_ns: u64, e: &Event) {
         }
         telestab_trace::LogLevel::Warning => tracing::warn!(t_s, "{text}"),
         _ => tracing::info!(t_s, "{text}"),
+    }
+}
+
+/// Feeds one received frame and records it as processed.
+fn take_frame(
+    pipeline: &mut Pipeline,
+    recorder: Option<&mut Recorder>,
+    summary: &mut LiveSummary,
+    record_error: &mut Option<String>,
+    f: &telestab_can::TimedFrame,
+) {
+    summary.frames += 1;
+    let (t, r) = pipeline.feed(f);
+    if r.is_err() {
+        summary.decode_errors += 1;
+    }
+    if let Some(rec) = recorder {
+        if let Err(e) = rec.frame(t, f.frame.id.raw(), f.frame.id.is_extended(), f.frame.data()) {
+            record_error.get_or_insert(e.to_string());
+        }
     }
 }
 
@@ -203,6 +226,21 @@ pub fn run(
             break;
         }
         if now >= next {
+            // Frames already queued belong to this cycle: drain them first (bounded, so a
+            // flood cannot starve the cycle), or a late loop would see fresh inputs as stale.
+            for _ in 0..MAX_DRAIN_PER_CYCLE {
+                match source.recv(Duration::ZERO) {
+                    Ok(Some(f)) => {
+                        newest_frame_ns = Some(f.t_ns);
+                        take_frame(pipeline, recorder.as_deref_mut(), &mut summary, &mut record_error, &f);
+                    }
+                    Ok(None) => break,
+                    Err(_) => {
+                        summary.receive_errors += 1;
+                        break;
+                    }
+                }
+            }
             let t = next.max(pipeline.now_ns());
             let stats = source.stats();
             if stats != last_stats {
@@ -300,22 +338,8 @@ pub fn run(
         match source.recv(wait) {
             Ok(Some(f)) => {
                 recv_error_logged = false;
-                summary.frames += 1;
                 newest_frame_ns = Some(f.t_ns);
-                let (t, r) = pipeline.feed(&f);
-                if r.is_err() {
-                    summary.decode_errors += 1;
-                }
-                if let Some(rec) = recorder.as_deref_mut() {
-                    if let Err(e) = rec.frame(
-                        t,
-                        f.frame.id.raw(),
-                        f.frame.id.is_extended(),
-                        f.frame.data(),
-                    ) {
-                        record_error.get_or_insert(e.to_string());
-                    }
-                }
+                take_frame(pipeline, recorder.as_deref_mut(), &mut summary, &mut record_error, &f);
             }
             Ok(None) => {}
             Err(e) => {

@@ -1,0 +1,361 @@
+//! Hardware-in-the-loop on a real Linux CAN stack: `telestab monitor` runs on vcan0 in the QEMU
+//! guest while the plant's frames are played onto the bus in real time by can-utils'
+//! `canplayer`, and `candump -L` captures everything on the wire. Guards, per issue 5:
+//! the cut-off request reaches the bus before the simulated wheel lifts, the daemon's own
+//! recording replays bit for bit, live faults (a sensor that stops, out-of-range values, the
+//! interface going down and up, a flood of unrelated frames) put it in fail-safe within three
+//! periods and never take it down, and the input → status latency measured from kernel
+//! timestamps. Runs only in the guest: `bash scripts/hil-tests.sh` (feature `vcan_tests`).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use telestab_can::{
+    CandumpReader, CandumpWriter, CanId, Codec, Frame, LogEntry, NodeState, TimedFrame,
+    HEARTBEAT_MESSAGE, MARGINS_MESSAGE, STATUS_MESSAGE,
+};
+use telestab_daemon::synthetic::{Ramp, SyntheticBus};
+use telestab_kernel::{tilt_limit, AxleMode, Input, ReactionModel};
+use telestab_trace::{JsonTopic, Record, TraceReader};
+
+const IFACE: &str = "vcan0";
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn machine_path() -> PathBuf {
+    root().join("machines/reference.toml")
+}
+
+fn codec() -> Codec {
+    Codec::load(&machine_path()).unwrap()
+}
+
+/// The daemon binary: the release build when the script made one (realistic latency), else
+/// this test's debug build.
+fn telestab_bin() -> PathBuf {
+    if let Some(p) = std::env::var_os("TELESTAB_BIN") {
+        return PathBuf::from(p);
+    }
+    let release = root().join("target/release/telestab");
+    if release.exists() {
+        release
+    } else {
+        PathBuf::from(env!("CARGO_BIN_EXE_telestab"))
+    }
+}
+
+fn work_dir(name: &str) -> PathBuf {
+    let d = root().join("target/hil").join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn sh(cmd: &str, args: &[&str]) {
+    let st = Command::new(cmd).args(args).status().unwrap_or_else(|e| panic!("{cmd}: {e}"));
+    assert!(st.success(), "{cmd} {args:?}: {st}");
+}
+
+/// A scenario: input frames to play (relative times from 0) and, when known, the time of the
+/// first lift-off relative to the first frame.
+struct Scenario {
+    name: String,
+    frames: Vec<TimedFrame>,
+    liftoff_s: Option<f64>,
+}
+
+fn write_log(path: &Path, frames: &[TimedFrame]) {
+    let mut w = CandumpWriter::new(std::io::BufWriter::new(std::fs::File::create(path).unwrap()), "can0");
+    for f in frames {
+        w.write(f).unwrap();
+    }
+    w.finish().unwrap().flush().unwrap();
+}
+
+/// A synthetic ramp with the quasi-static lift-off time.
+fn synthetic(name: &str, ramp: Ramp, seconds: f64) -> Scenario {
+    let file = telestab_machine::MachineFile::load(&machine_path()).unwrap();
+    let machine = file.machine().unwrap();
+    let t0 = 1_000_000_000u64;
+    let mut bus = SyntheticBus::new(codec(), machine, ramp, t0);
+    let frames = bus.frames_until(t0 + (seconds * 1e9) as u64);
+    let state = machine.mass.state(ramp.boom_angle_rad, ramp.extension_m, ramp.payload_kg).unwrap();
+    let lim = tilt_limit(&file.geometry, &file.tyres, &state, ramp.heading_rad, AxleMode::Stops, ReactionModel::Platform)
+        .unwrap()
+        .map(|l| l.tilt_rad / ramp.tilt_rate_rad_s);
+    Scenario { name: name.into(), frames, liftoff_s: lim.filter(|t| *t < seconds) }
+}
+
+/// A simulator trace: its frames and the first lift-off of its ground truth.
+fn from_mcap(path: &Path) -> Scenario {
+    let mut frames = Vec::new();
+    let mut first_lift = None;
+    for rec in TraceReader::open(path).unwrap() {
+        match rec.unwrap() {
+            Record::Frame { t_ns, id, extended, data } => {
+                let id = if extended { CanId::extended(id) } else { CanId::standard(id) }.unwrap();
+                frames.push(TimedFrame { t_ns, frame: Frame::new(id, &data).unwrap() });
+            }
+            Record::Json { topic: JsonTopic::GroundTruth, t_ns, value } => {
+                let lifted = value["lifted"].as_array().is_some_and(|a| a.iter().any(|x| x.as_bool() == Some(true)));
+                if lifted && first_lift.is_none() {
+                    first_lift = Some(t_ns);
+                }
+            }
+            _ => {}
+        }
+    }
+    let t0 = frames.first().map_or(0, |f| f.t_ns);
+    Scenario {
+        name: path.file_stem().unwrap().to_string_lossy().into_owned(),
+        liftoff_s: first_lift.map(|t| t.saturating_sub(t0) as f64 * 1e-9),
+        frames,
+    }
+}
+
+struct Live {
+    capture: Vec<TimedFrame>,
+    summary: serde_json::Value,
+    recording: PathBuf,
+    exit_ok: bool,
+}
+
+fn spawn(cmd: &Path, args: &[&str], stdout: Stdio) -> Child {
+    Command::new(cmd).args(args).stdout(stdout).stderr(Stdio::inherit()).spawn().unwrap_or_else(|e| panic!("{}: {e}", cmd.display()))
+}
+
+/// Plays a candump log onto vcan0 in real time; returns whether canplayer succeeded.
+fn canplay(log: &Path) -> bool {
+    Command::new("canplayer")
+        .args(["-I", log.to_str().unwrap(), &format!("{IFACE}=can0")])
+        .status()
+        .unwrap()
+        .success()
+}
+
+/// Runs the daemon on vcan0 for `daemon_s` while capturing the bus, and calls `play` (which
+/// puts the frames on the bus) one second after the daemon started.
+fn live(dir: &Path, daemon_s: f64, play: impl FnOnce()) -> Live {
+    let capture_path = dir.join("capture.log");
+    let cap = spawn(Path::new("candump"), &["-L", "-r", "8388608", IFACE], Stdio::from(std::fs::File::create(&capture_path).unwrap()));
+    let recording = dir.join("daemon.mcap");
+    let summary_path = dir.join("summary.json");
+    let machine = machine_path();
+    let daemon = spawn(
+        &telestab_bin(),
+        &["monitor", "--can", IFACE, "--machine", machine.to_str().unwrap(), "--record", recording.to_str().unwrap(), "--summary-json", "--duration-s", &format!("{daemon_s}")],
+        Stdio::from(std::fs::File::create(&summary_path).unwrap()),
+    );
+    std::thread::sleep(Duration::from_millis(1000));
+    play();
+    let out = daemon.wait_with_output().unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    let _ = Command::new("kill").args(["-INT", &cap.id().to_string()]).status();
+    let mut cap = cap;
+    let _ = cap.wait();
+    let capture = CandumpReader::open(&capture_path)
+        .unwrap()
+        .filter_map(|r| match r.unwrap().entry {
+            LogEntry::Data(frame) => Some(frame),
+            _ => None,
+        })
+        .zip(CandumpReader::open(&capture_path).unwrap().filter_map(|r| {
+            let r = r.unwrap();
+            matches!(r.entry, LogEntry::Data(_)).then_some(r.t_ns)
+        }))
+        .map(|(frame, t_ns)| TimedFrame { t_ns, frame })
+        .collect();
+    let text = std::fs::read_to_string(&summary_path).unwrap();
+    Live {
+        capture,
+        summary: serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("daemon summary ({e}): {text}")),
+        recording,
+        exit_ok: out.status.success(),
+    }
+}
+
+/// What the capture says about the daemon's outputs.
+struct Wire {
+    first_input_ns: u64,
+    /// (time, state) of every heartbeat.
+    heartbeats: Vec<(u64, NodeState)>,
+    /// (time, cut-offs, smallest margin deg, last heartbeat state, no fault bits) of every
+    /// status frame.
+    statuses: Vec<(u64, u8, f64, NodeState, bool)>,
+    /// Newest input frame → next status frame, ns.
+    latencies: Vec<u64>,
+}
+
+fn wire(capture: &[TimedFrame]) -> Wire {
+    let c = codec();
+    let id_of = |name: &str| c.db().message(c.db().message_by_name(name).unwrap()).tx_id();
+    let (margins_id, status_id, hb_id) = (id_of(MARGINS_MESSAGE), id_of(STATUS_MESSAGE), id_of(HEARTBEAT_MESSAGE));
+    let mut w = Wire { first_input_ns: u64::MAX, heartbeats: Vec::new(), statuses: Vec::new(), latencies: Vec::new() };
+    let mut state = NodeState::Init;
+    let mut last_margins: Option<Frame> = None;
+    let mut newest_input: Option<u64> = None;
+    for f in capture {
+        let id = f.frame.id;
+        if id == hb_id {
+            state = c.decode_heartbeat(&f.frame).unwrap().state;
+            w.heartbeats.push((f.t_ns, state));
+        } else if id == margins_id {
+            last_margins = Some(f.frame);
+        } else if id == status_id {
+            let s = c.decode_status(last_margins.as_ref().unwrap(), &f.frame).unwrap();
+            let m = s.margin_rad.iter().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min).to_degrees();
+            w.statuses.push((f.t_ns, s.cutoffs.0, m, state, s.faults.is_empty()));
+            if let Some(t) = newest_input.take() {
+                w.latencies.push(f.t_ns.saturating_sub(t));
+            }
+        } else if c.decode(id, f.frame.data(), f.t_ns).is_ok() {
+            w.first_input_ns = w.first_input_ns.min(f.t_ns);
+            newest_input = Some(f.t_ns);
+        }
+    }
+    w
+}
+
+fn quantiles_ms(v: &[u64]) -> (f64, f64, f64) {
+    let mut v = v.to_vec();
+    v.sort_unstable();
+    let q = |p: f64| v[((v.len() as f64 * p) as usize).min(v.len() - 1)] as f64 / 1e6;
+    (q(0.5), q(0.99), *v.last().unwrap() as f64 / 1e6)
+}
+
+fn scenarios() -> Vec<Scenario> {
+    let lateral = 90f64.to_radians() + (0.628f64 / 1.75).atan();
+    let mut v: Vec<Scenario> = std::env::var("TELESTAB_HIL_TRACES")
+        .unwrap_or_default()
+        .split_whitespace()
+        .map(|p| from_mcap(Path::new(p)))
+        .collect();
+    if v.is_empty() {
+        // Without simulator traces, quasi-static ramps: Test 5-like and Test 2-like.
+        v.push(synthetic("synthetic-test5", Ramp { heading_rad: lateral, tilt_rate_rad_s: 1f64.to_radians(), max_tilt_rad: 12f64.to_radians(), boom_angle_rad: 62f64.to_radians(), extension_m: 1.24, payload_kg: 0.0 }, 11.0));
+        v.push(synthetic("synthetic-test2", Ramp { heading_rad: 0.0, tilt_rate_rad_s: 1f64.to_radians(), max_tilt_rad: 25f64.to_radians(), boom_angle_rad: 25f64.to_radians(), extension_m: 0.0, payload_kg: 1600.0 }, 14.0));
+    }
+    v
+}
+
+#[test]
+fn iso_tests_live_cut_off_before_the_wheel_lifts_and_recordings_replay_bit_for_bit() {
+    let mut report = String::new();
+    for sc in scenarios() {
+        let dir = work_dir(&sc.name);
+        let log = dir.join("input.log");
+        write_log(&log, &sc.frames);
+        let dur = sc.frames.last().unwrap().t_ns.saturating_sub(sc.frames[0].t_ns) as f64 * 1e-9;
+        let run = live(&dir, dur + 2.5, || assert!(canplay(&log), "canplayer failed"));
+        assert!(run.exit_ok, "{}: daemon failed", sc.name);
+        let w = wire(&run.capture);
+        assert!(w.first_input_ns < u64::MAX, "{}: no input frame captured", sc.name);
+        // A cut-off from the margins: state run and no fault bits (fail-safe cuts everything).
+        let first_cut = w.statuses.iter().find(|s| s.1 != 0 && s.3 == NodeState::Run && s.4);
+        let (p50, p99, max) = quantiles_ms(&w.latencies);
+        let line = match (first_cut, sc.liftoff_s) {
+            (Some(&(t, bits, margin, _, _)), Some(lift)) => {
+                let cut = t.saturating_sub(w.first_input_ns) as f64 * 1e-9;
+                assert!(cut < lift, "{}: cut-off at {cut:.3} s after the lift-off at {lift:.3} s", sc.name);
+                format!("{}: cut-off {cut:.3} s (bits {bits:#04x}, margin left {margin:.2}°), lift-off {lift:.3} s, lead {:.3} s", sc.name, lift - cut)
+            }
+            (cut, lift) => {
+                assert!(lift.is_none(), "{}: no cut-off before the lift-off at {lift:?}", sc.name);
+                format!("{}: cut-off {:?}, no lift-off in the trace", sc.name, cut.map(|c| c.0))
+            }
+        };
+        report.push_str(&format!("{line}; input→status p50 {p50:.2} ms p99 {p99:.2} ms max {max:.2} ms; {} frames captured\n", run.capture.len()));
+        // The daemon's own recording replays bit for bit.
+        let out = Command::new(telestab_bin())
+            .args(["monitor", "--replay", run.recording.to_str().unwrap(), "--machine", machine_path().to_str().unwrap(), "--summary-json"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let replay: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(replay["matches_recording"], true, "{}: {replay}", sc.name);
+        assert_eq!(replay["schedule"], "recorded");
+        assert!(replay["assessments"].as_u64().unwrap() > 100);
+        let _ = &run.summary;
+    }
+    println!("HIL ISO report:\n{report}");
+    std::fs::write(root().join("target/hil/iso-report.txt"), report).unwrap();
+}
+
+#[test]
+fn live_faults_fail_safe_within_three_periods_and_the_daemon_stays_up() {
+    let dir = work_dir("faults");
+    // Level ground, travel position, 14 s. The inclinometer (SSI2) stops for 1 s at 3 s; an
+    // out-of-range pitch (J1939 error 0xFE..) comes at 6 s; the interface goes down at 9 s for
+    // 0.5 s; a flood of unrelated frames at full rate runs from 11 s for 1 s.
+    let ramp = Ramp { heading_rad: 0.0, tilt_rate_rad_s: 0.0, max_tilt_rad: 0.0, boom_angle_rad: (-10f64).to_radians(), extension_m: 0.0, payload_kg: 0.0 };
+    let sc = synthetic("faults", ramp, 14.0);
+    let c = codec();
+    let ssi2 = c.db().message_by_name(&c.mapping(Input::Pitch).unwrap().message).unwrap();
+    let ssi2_id = c.db().message(ssi2).tx_id();
+    let t0 = sc.frames[0].t_ns;
+    let s = |x: f64| t0 + (x * 1e9) as u64;
+    let mut frames: Vec<TimedFrame> = sc
+        .frames
+        .iter()
+        .filter(|f| !(f.frame.id == ssi2_id && f.t_ns >= s(3.0) && f.t_ns < s(4.0)))
+        .copied()
+        .map(|mut f| {
+            if f.frame.id == ssi2_id && f.t_ns >= s(6.0) && f.t_ns < s(6.3) {
+                let mut d = [0xFFu8; 8];
+                d[..f.frame.data().len()].copy_from_slice(f.frame.data());
+                d[0] = 0xFE;
+                d[1] = 0xFF;
+                d[2] = 0xFF;
+                f.frame = Frame::new(f.frame.id, &d[..f.frame.data().len()]).unwrap();
+            }
+            f
+        })
+        .collect();
+    frames.sort_by_key(|f| f.t_ns);
+    // canplayer stops when its interface goes down: play the log in two parts around it.
+    let (a, b): (Vec<TimedFrame>, Vec<TimedFrame>) = frames.iter().partition(|f| f.t_ns < s(9.0));
+    let b: Vec<TimedFrame> = b.into_iter().filter(|f| f.t_ns >= s(9.5)).collect();
+    let (log_a, log_b) = (dir.join("input-a.log"), dir.join("input-b.log"));
+    write_log(&log_a, &a);
+    write_log(&log_b, &b);
+    let run = live(&dir, 16.0, || {
+        assert!(canplay(&log_a), "canplayer failed");
+        sh("ip", &["link", "set", IFACE, "down"]);
+        std::thread::sleep(Duration::from_millis(500));
+        sh("ip", &["link", "set", IFACE, "up"]);
+        let flood = std::thread::spawn(|| {
+            std::thread::sleep(Duration::from_millis(1_500));
+            sh("cangen", &[IFACE, "-g", "0", "-I", "7A5", "-L", "8", "-n", "20000"]);
+        });
+        assert!(canplay(&log_b), "canplayer failed");
+        flood.join().unwrap();
+    });
+    assert!(run.exit_ok, "the daemon must stay up through every fault");
+    let w = wire(&run.capture);
+    let rel = |t: u64| t.saturating_sub(w.first_input_ns) as f64 * 1e-9;
+    // The last SSI2 before the gap, then the first fail-safe heartbeat after it.
+    let last_before_gap = run.capture.iter().filter(|f| f.frame.id == ssi2_id && rel(f.t_ns) < 3.5).map(|f| f.t_ns).max().unwrap();
+    let fail = w.heartbeats.iter().filter(|h| h.0 > last_before_gap && h.1 == NodeState::FailSafe).map(|h| h.0).min();
+    // The status frame with all cut-offs set is the fail-safe signal every cycle.
+    let all_cut = w.statuses.iter().find(|s| s.0 > last_before_gap && s.1 == 0xFF && !s.4).map(|s| s.0).unwrap();
+    let period = c.mapping(Input::Pitch).unwrap().period_ns;
+    let delay = all_cut - last_before_gap;
+    println!("stale inclinometer: all cut-offs {:.1} ms after its last frame (3 periods = {:.0} ms); first fail-safe heartbeat {:?} ms", delay as f64 / 1e6, 3.0 * period as f64 / 1e6, fail.map(|f| (f - last_before_gap) as f64 / 1e6));
+    assert!(delay <= 3 * period + 30_000_000, "fail-safe {} ms after the last frame", delay / 1_000_000);
+    // Back to run after every fault: the last status sent while the inputs still flowed.
+    let last_input = run.capture.iter().filter(|f| f.frame.id == ssi2_id).map(|f| f.t_ns).max().unwrap();
+    let last = w.statuses.iter().filter(|s| s.0 <= last_input).last().unwrap();
+    assert!(last.4 && last.1 == 0, "not back to run without faults at the end: {last:?}");
+    let faults: Vec<&str> = run.summary["faults"].as_array().unwrap().iter().filter_map(|v| v.as_str()).collect();
+    for f in ["stale:pitch", "implausible:pitch"] {
+        assert!(faults.contains(&f), "{f} not reported: {faults:?}");
+    }
+    assert!(faults.contains(&"bus_off") || run.summary["link_down_events"].as_u64().unwrap() > 0, "{}", run.summary);
+    let (p50, p99, max) = quantiles_ms(&w.latencies);
+    println!("faults run: input→status p50 {p50:.2} ms p99 {p99:.2} ms max {max:.2} ms; daemon {}", run.summary);
+    assert!(p99 < 50.0, "p99 {p99} ms");
+}

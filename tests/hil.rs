@@ -13,7 +13,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use telestab_can::{
-    CandumpReader, CandumpWriter, CanId, Codec, Frame, LogEntry, NodeState, TimedFrame,
+    CanId, CandumpReader, CandumpWriter, Codec, Frame, LogEntry, NodeState, TimedFrame,
     HEARTBEAT_MESSAGE, MARGINS_MESSAGE, STATUS_MESSAGE,
 };
 use telestab_daemon::synthetic::{Ramp, SyntheticBus};
@@ -56,7 +56,10 @@ fn work_dir(name: &str) -> PathBuf {
 }
 
 fn sh(cmd: &str, args: &[&str]) {
-    let st = Command::new(cmd).args(args).status().unwrap_or_else(|e| panic!("{cmd}: {e}"));
+    let st = Command::new(cmd)
+        .args(args)
+        .status()
+        .unwrap_or_else(|e| panic!("{cmd}: {e}"));
     assert!(st.success(), "{cmd} {args:?}: {st}");
 }
 
@@ -69,7 +72,10 @@ struct Scenario {
 }
 
 fn write_log(path: &Path, frames: &[TimedFrame]) {
-    let mut w = CandumpWriter::new(std::io::BufWriter::new(std::fs::File::create(path).unwrap()), "can0");
+    let mut w = CandumpWriter::new(
+        std::io::BufWriter::new(std::fs::File::create(path).unwrap()),
+        "can0",
+    );
     for f in frames {
         w.write(f).unwrap();
     }
@@ -83,11 +89,25 @@ fn synthetic(name: &str, ramp: Ramp, seconds: f64) -> Scenario {
     let t0 = 1_000_000_000u64;
     let mut bus = SyntheticBus::new(codec(), machine, ramp, t0);
     let frames = bus.frames_until(t0 + (seconds * 1e9) as u64);
-    let state = machine.mass.state(ramp.boom_angle_rad, ramp.extension_m, ramp.payload_kg).unwrap();
-    let lim = tilt_limit(&file.geometry, &file.tyres, &state, ramp.heading_rad, AxleMode::Stops, ReactionModel::Platform)
-        .unwrap()
-        .map(|l| l.tilt_rad / ramp.tilt_rate_rad_s);
-    Scenario { name: name.into(), frames, liftoff_s: lim.filter(|t| *t < seconds) }
+    let state = machine
+        .mass
+        .state(ramp.boom_angle_rad, ramp.extension_m, ramp.payload_kg)
+        .unwrap();
+    let lim = tilt_limit(
+        &file.geometry,
+        &file.tyres,
+        &state,
+        ramp.heading_rad,
+        AxleMode::Stops,
+        ReactionModel::Platform,
+    )
+    .unwrap()
+    .map(|l| l.tilt_rad / ramp.tilt_rate_rad_s);
+    Scenario {
+        name: name.into(),
+        frames,
+        liftoff_s: lim.filter(|t| *t < seconds),
+    }
 }
 
 /// A simulator trace: its frames and the first lift-off of its ground truth.
@@ -96,12 +116,31 @@ fn from_mcap(path: &Path) -> Scenario {
     let mut first_lift = None;
     for rec in TraceReader::open(path).unwrap() {
         match rec.unwrap() {
-            Record::Frame { t_ns, id, extended, data } => {
-                let id = if extended { CanId::extended(id) } else { CanId::standard(id) }.unwrap();
-                frames.push(TimedFrame { t_ns, frame: Frame::new(id, &data).unwrap() });
+            Record::Frame {
+                t_ns,
+                id,
+                extended,
+                data,
+            } => {
+                let id = if extended {
+                    CanId::extended(id)
+                } else {
+                    CanId::standard(id)
+                }
+                .unwrap();
+                frames.push(TimedFrame {
+                    t_ns,
+                    frame: Frame::new(id, &data).unwrap(),
+                });
             }
-            Record::Json { topic: JsonTopic::GroundTruth, t_ns, value } => {
-                let lifted = value["lifted"].as_array().is_some_and(|a| a.iter().any(|x| x.as_bool() == Some(true)));
+            Record::Json {
+                topic: JsonTopic::GroundTruth,
+                t_ns,
+                value,
+            } => {
+                let lifted = value["lifted"]
+                    .as_array()
+                    .is_some_and(|a| a.iter().any(|x| x.as_bool() == Some(true)));
                 if lifted && first_lift.is_none() {
                     first_lift = Some(t_ns);
                 }
@@ -125,7 +164,12 @@ struct Live {
 }
 
 fn spawn(cmd: &Path, args: &[&str], stdout: Stdio) -> Child {
-    Command::new(cmd).args(args).stdout(stdout).stderr(Stdio::inherit()).spawn().unwrap_or_else(|e| panic!("{}: {e}", cmd.display()))
+    Command::new(cmd)
+        .args(args)
+        .stdout(stdout)
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{}: {e}", cmd.display()))
 }
 
 /// Plays a candump log onto vcan0 in real time; returns whether canplayer succeeded.
@@ -141,20 +185,37 @@ fn canplay(log: &Path) -> bool {
 /// puts the frames on the bus) one second after the daemon started.
 fn live(dir: &Path, daemon_s: f64, play: impl FnOnce()) -> Live {
     let capture_path = dir.join("capture.log");
-    let cap = spawn(Path::new("candump"), &["-L", "-r", "8388608", IFACE], Stdio::from(std::fs::File::create(&capture_path).unwrap()));
+    let cap = spawn(
+        Path::new("candump"),
+        &["-L", "-r", "8388608", IFACE],
+        Stdio::from(std::fs::File::create(&capture_path).unwrap()),
+    );
     let recording = dir.join("daemon.mcap");
     let summary_path = dir.join("summary.json");
     let machine = machine_path();
     let daemon = spawn(
         &telestab_bin(),
-        &["monitor", "--can", IFACE, "--machine", machine.to_str().unwrap(), "--record", recording.to_str().unwrap(), "--summary-json", "--duration-s", &format!("{daemon_s}")],
+        &[
+            "monitor",
+            "--can",
+            IFACE,
+            "--machine",
+            machine.to_str().unwrap(),
+            "--record",
+            recording.to_str().unwrap(),
+            "--summary-json",
+            "--duration-s",
+            &format!("{daemon_s}"),
+        ],
         Stdio::from(std::fs::File::create(&summary_path).unwrap()),
     );
     std::thread::sleep(Duration::from_millis(1000));
     play();
     let out = daemon.wait_with_output().unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    let _ = Command::new("kill").args(["-INT", &cap.id().to_string()]).status();
+    let _ = Command::new("kill")
+        .args(["-INT", &cap.id().to_string()])
+        .status();
     let mut cap = cap;
     let _ = cap.wait();
     let capture = CandumpReader::open(&capture_path)
@@ -172,7 +233,8 @@ fn live(dir: &Path, daemon_s: f64, play: impl FnOnce()) -> Live {
     let text = std::fs::read_to_string(&summary_path).unwrap();
     Live {
         capture,
-        summary: serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("daemon summary ({e}): {text}")),
+        summary: serde_json::from_str(text.trim())
+            .unwrap_or_else(|e| panic!("daemon summary ({e}): {text}")),
         recording,
         exit_ok: out.status.success(),
     }
@@ -192,9 +254,22 @@ struct Wire {
 
 fn wire(capture: &[TimedFrame]) -> Wire {
     let c = codec();
-    let id_of = |name: &str| c.db().message(c.db().message_by_name(name).unwrap()).tx_id();
-    let (margins_id, status_id, hb_id) = (id_of(MARGINS_MESSAGE), id_of(STATUS_MESSAGE), id_of(HEARTBEAT_MESSAGE));
-    let mut w = Wire { first_input_ns: u64::MAX, heartbeats: Vec::new(), statuses: Vec::new(), latencies: Vec::new() };
+    let id_of = |name: &str| {
+        c.db()
+            .message(c.db().message_by_name(name).unwrap())
+            .tx_id()
+    };
+    let (margins_id, status_id, hb_id) = (
+        id_of(MARGINS_MESSAGE),
+        id_of(STATUS_MESSAGE),
+        id_of(HEARTBEAT_MESSAGE),
+    );
+    let mut w = Wire {
+        first_input_ns: u64::MAX,
+        heartbeats: Vec::new(),
+        statuses: Vec::new(),
+        latencies: Vec::new(),
+    };
     let mut state = NodeState::Init;
     let mut last_margins: Option<Frame> = None;
     let mut newest_input: Option<u64> = None;
@@ -206,9 +281,18 @@ fn wire(capture: &[TimedFrame]) -> Wire {
         } else if id == margins_id {
             last_margins = Some(f.frame);
         } else if id == status_id {
-            let s = c.decode_status(last_margins.as_ref().unwrap(), &f.frame).unwrap();
-            let m = s.margin_rad.iter().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min).to_degrees();
-            w.statuses.push((f.t_ns, s.cutoffs.0, m, state, s.faults.is_empty()));
+            let s = c
+                .decode_status(last_margins.as_ref().unwrap(), &f.frame)
+                .unwrap();
+            let m = s
+                .margin_rad
+                .iter()
+                .copied()
+                .filter(|v| v.to_degrees() < 89.9)
+                .fold(f64::INFINITY, f64::min)
+                .to_degrees();
+            w.statuses
+                .push((f.t_ns, s.cutoffs.0, m, state, s.faults.is_empty()));
             if let Some(t) = newest_input.take() {
                 w.latencies.push(f.t_ns.saturating_sub(t));
             }
@@ -236,8 +320,30 @@ fn scenarios() -> Vec<Scenario> {
         .collect();
     if v.is_empty() {
         // Without simulator traces, quasi-static ramps: Test 5-like and Test 2-like.
-        v.push(synthetic("synthetic-test5", Ramp { heading_rad: lateral, tilt_rate_rad_s: 1f64.to_radians(), max_tilt_rad: 12f64.to_radians(), boom_angle_rad: 62f64.to_radians(), extension_m: 1.24, payload_kg: 0.0 }, 11.0));
-        v.push(synthetic("synthetic-test2", Ramp { heading_rad: 0.0, tilt_rate_rad_s: 1f64.to_radians(), max_tilt_rad: 25f64.to_radians(), boom_angle_rad: 25f64.to_radians(), extension_m: 0.0, payload_kg: 1600.0 }, 14.0));
+        v.push(synthetic(
+            "synthetic-test5",
+            Ramp {
+                heading_rad: lateral,
+                tilt_rate_rad_s: 1f64.to_radians(),
+                max_tilt_rad: 12f64.to_radians(),
+                boom_angle_rad: 62f64.to_radians(),
+                extension_m: 1.24,
+                payload_kg: 0.0,
+            },
+            11.0,
+        ));
+        v.push(synthetic(
+            "synthetic-test2",
+            Ramp {
+                heading_rad: 0.0,
+                tilt_rate_rad_s: 1f64.to_radians(),
+                max_tilt_rad: 25f64.to_radians(),
+                boom_angle_rad: 25f64.to_radians(),
+                extension_m: 0.0,
+                payload_kg: 1600.0,
+            },
+            14.0,
+        ));
     }
     v
 }
@@ -249,32 +355,70 @@ fn iso_tests_live_cut_off_before_the_wheel_lifts_and_recordings_replay_bit_for_b
         let dir = work_dir(&sc.name);
         let log = dir.join("input.log");
         write_log(&log, &sc.frames);
-        let dur = sc.frames.last().unwrap().t_ns.saturating_sub(sc.frames[0].t_ns) as f64 * 1e-9;
-        let run = live(&dir, dur + 2.5, || assert!(canplay(&log), "canplayer failed"));
+        let dur = sc
+            .frames
+            .last()
+            .unwrap()
+            .t_ns
+            .saturating_sub(sc.frames[0].t_ns) as f64
+            * 1e-9;
+        let run = live(&dir, dur + 2.5, || {
+            assert!(canplay(&log), "canplayer failed")
+        });
         assert!(run.exit_ok, "{}: daemon failed", sc.name);
         let w = wire(&run.capture);
-        assert!(w.first_input_ns < u64::MAX, "{}: no input frame captured", sc.name);
+        assert!(
+            w.first_input_ns < u64::MAX,
+            "{}: no input frame captured",
+            sc.name
+        );
         // A cut-off from the margins: state run and no fault bits (fail-safe cuts everything).
-        let first_cut = w.statuses.iter().find(|s| s.1 != 0 && s.3 == NodeState::Run && s.4);
+        let first_cut = w
+            .statuses
+            .iter()
+            .find(|s| s.1 != 0 && s.3 == NodeState::Run && s.4);
         let (p50, p99, max) = quantiles_ms(&w.latencies);
         let line = match (first_cut, sc.liftoff_s) {
             (Some(&(t, bits, margin, _, _)), Some(lift)) => {
                 let cut = t.saturating_sub(w.first_input_ns) as f64 * 1e-9;
-                assert!(cut < lift, "{}: cut-off at {cut:.3} s after the lift-off at {lift:.3} s", sc.name);
+                assert!(
+                    cut < lift,
+                    "{}: cut-off at {cut:.3} s after the lift-off at {lift:.3} s",
+                    sc.name
+                );
                 format!("{}: cut-off {cut:.3} s (bits {bits:#04x}, margin left {margin:.2}°), lift-off {lift:.3} s, lead {:.3} s", sc.name, lift - cut)
             }
             (cut, lift) => {
-                assert!(lift.is_none(), "{}: no cut-off before the lift-off at {lift:?}", sc.name);
-                format!("{}: cut-off {:?}, no lift-off in the trace", sc.name, cut.map(|c| c.0))
+                assert!(
+                    lift.is_none(),
+                    "{}: no cut-off before the lift-off at {lift:?}",
+                    sc.name
+                );
+                format!(
+                    "{}: cut-off {:?}, no lift-off in the trace",
+                    sc.name,
+                    cut.map(|c| c.0)
+                )
             }
         };
         report.push_str(&format!("{line}; input→status p50 {p50:.2} ms p99 {p99:.2} ms max {max:.2} ms; {} frames captured\n", run.capture.len()));
         // The daemon's own recording replays bit for bit.
         let out = Command::new(telestab_bin())
-            .args(["monitor", "--replay", run.recording.to_str().unwrap(), "--machine", machine_path().to_str().unwrap(), "--summary-json"])
+            .args([
+                "monitor",
+                "--replay",
+                run.recording.to_str().unwrap(),
+                "--machine",
+                machine_path().to_str().unwrap(),
+                "--summary-json",
+            ])
             .output()
             .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let replay: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         assert_eq!(replay["matches_recording"], true, "{}: {replay}", sc.name);
         assert_eq!(replay["schedule"], "recorded");
@@ -291,10 +435,20 @@ fn live_faults_fail_safe_within_three_periods_and_the_daemon_stays_up() {
     // Level ground, travel position, 14 s. The inclinometer (SSI2) stops for 1 s at 3 s; an
     // out-of-range pitch (J1939 error 0xFE..) comes at 6 s; the interface goes down at 9 s for
     // 0.5 s; a flood of unrelated frames at full rate runs from 11 s for 1 s.
-    let ramp = Ramp { heading_rad: 0.0, tilt_rate_rad_s: 0.0, max_tilt_rad: 0.0, boom_angle_rad: (-10f64).to_radians(), extension_m: 0.0, payload_kg: 0.0 };
+    let ramp = Ramp {
+        heading_rad: 0.0,
+        tilt_rate_rad_s: 0.0,
+        max_tilt_rad: 0.0,
+        boom_angle_rad: (-10f64).to_radians(),
+        extension_m: 0.0,
+        payload_kg: 0.0,
+    };
     let sc = synthetic("faults", ramp, 14.0);
     let c = codec();
-    let ssi2 = c.db().message_by_name(&c.mapping(Input::Pitch).unwrap().message).unwrap();
+    let ssi2 = c
+        .db()
+        .message_by_name(&c.mapping(Input::Pitch).unwrap().message)
+        .unwrap();
     let ssi2_id = c.db().message(ssi2).tx_id();
     let t0 = sc.frames[0].t_ns;
     let s = |x: f64| t0 + (x * 1e9) as u64;
@@ -329,7 +483,10 @@ fn live_faults_fail_safe_within_three_periods_and_the_daemon_stays_up() {
         sh("ip", &["link", "set", IFACE, "up"]);
         let flood = std::thread::spawn(|| {
             std::thread::sleep(Duration::from_millis(1_500));
-            sh("cangen", &[IFACE, "-g", "0", "-I", "7A5", "-L", "8", "-n", "20000"]);
+            sh(
+                "cangen",
+                &[IFACE, "-g", "0", "-I", "7A5", "-L", "8", "-n", "20000"],
+            );
         });
         assert!(canplay(&log_b), "canplayer failed");
         flood.join().unwrap();
@@ -338,24 +495,70 @@ fn live_faults_fail_safe_within_three_periods_and_the_daemon_stays_up() {
     let w = wire(&run.capture);
     let rel = |t: u64| t.saturating_sub(w.first_input_ns) as f64 * 1e-9;
     // The last SSI2 before the gap, then the first fail-safe heartbeat after it.
-    let last_before_gap = run.capture.iter().filter(|f| f.frame.id == ssi2_id && rel(f.t_ns) < 3.5).map(|f| f.t_ns).max().unwrap();
-    let fail = w.heartbeats.iter().filter(|h| h.0 > last_before_gap && h.1 == NodeState::FailSafe).map(|h| h.0).min();
+    let last_before_gap = run
+        .capture
+        .iter()
+        .filter(|f| f.frame.id == ssi2_id && rel(f.t_ns) < 3.5)
+        .map(|f| f.t_ns)
+        .max()
+        .unwrap();
+    let fail = w
+        .heartbeats
+        .iter()
+        .filter(|h| h.0 > last_before_gap && h.1 == NodeState::FailSafe)
+        .map(|h| h.0)
+        .min();
     // The status frame with all cut-offs set is the fail-safe signal every cycle.
-    let all_cut = w.statuses.iter().find(|s| s.0 > last_before_gap && s.1 == 0xFF && !s.4).map(|s| s.0).unwrap();
+    let all_cut = w
+        .statuses
+        .iter()
+        .find(|s| s.0 > last_before_gap && s.1 == 0xFF && !s.4)
+        .map(|s| s.0)
+        .unwrap();
     let period = c.mapping(Input::Pitch).unwrap().period_ns;
     let delay = all_cut - last_before_gap;
     println!("stale inclinometer: all cut-offs {:.1} ms after its last frame (3 periods = {:.0} ms); first fail-safe heartbeat {:?} ms", delay as f64 / 1e6, 3.0 * period as f64 / 1e6, fail.map(|f| (f - last_before_gap) as f64 / 1e6));
-    assert!(delay <= 3 * period + 30_000_000, "fail-safe {} ms after the last frame", delay / 1_000_000);
+    assert!(
+        delay <= 3 * period + 30_000_000,
+        "fail-safe {} ms after the last frame",
+        delay / 1_000_000
+    );
     // Back to run after every fault: the last status sent while the inputs still flowed.
-    let last_input = run.capture.iter().filter(|f| f.frame.id == ssi2_id).map(|f| f.t_ns).max().unwrap();
-    let last = w.statuses.iter().filter(|s| s.0 <= last_input).last().unwrap();
-    assert!(last.4 && last.1 == 0, "not back to run without faults at the end: {last:?}");
-    let faults: Vec<&str> = run.summary["faults"].as_array().unwrap().iter().filter_map(|v| v.as_str()).collect();
+    let last_input = run
+        .capture
+        .iter()
+        .filter(|f| f.frame.id == ssi2_id)
+        .map(|f| f.t_ns)
+        .max()
+        .unwrap();
+    let last = w
+        .statuses
+        .iter()
+        .filter(|s| s.0 <= last_input)
+        .last()
+        .unwrap();
+    assert!(
+        last.4 && last.1 == 0,
+        "not back to run without faults at the end: {last:?}"
+    );
+    let faults: Vec<&str> = run.summary["faults"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
     for f in ["stale:pitch", "implausible:pitch"] {
         assert!(faults.contains(&f), "{f} not reported: {faults:?}");
     }
-    assert!(faults.contains(&"bus_off") || run.summary["link_down_events"].as_u64().unwrap() > 0, "{}", run.summary);
+    assert!(
+        faults.contains(&"bus_off") || run.summary["link_down_events"].as_u64().unwrap() > 0,
+        "{}",
+        run.summary
+    );
     let (p50, p99, max) = quantiles_ms(&w.latencies);
-    println!("faults run: input→status p50 {p50:.2} ms p99 {p99:.2} ms max {max:.2} ms; daemon {}", run.summary);
+    println!(
+        "faults run: input→status p50 {p50:.2} ms p99 {p99:.2} ms max {max:.2} ms; daemon {}",
+        run.summary
+    );
     assert!(p99 < 50.0, "p99 {p99} ms");
 }

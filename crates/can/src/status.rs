@@ -318,7 +318,9 @@ impl StatusCodec {
         let mut m = self.margins.fill;
         for (k, sig) in self.margin.iter().enumerate() {
             let deg = s.margin_rad[k].to_degrees();
-            let deg = if deg.is_finite() { deg } else { -90.0 };
+            // NaN (unknown) goes out pessimistically as −90°; +∞ (the support has no edge on
+            // that side, e.g. no rear edge with a free pivot) as +90°, the signal's maximum.
+            let deg = if deg.is_nan() { -90.0 } else { deg };
             sig.conv.encode(&mut m, deg.clamp(-90.0, 90.0));
         }
         let mut d = self.status.fill;
@@ -580,7 +582,7 @@ mod tests {
     }
 
     #[test]
-    fn non_finite_values_are_sent_pessimistically() {
+    fn unknown_margins_are_sent_pessimistically_and_absent_edges_as_the_maximum() {
         let c = reference_codec();
         let mut s = sample();
         s.margin_rad = [f64::NAN, f64::INFINITY, 3.0, -3.0];
@@ -590,7 +592,7 @@ mod tests {
         let back = c.decode_status(&m, &st).unwrap();
         assert_eq!(
             back.margin_rad.map(|r| (r.to_degrees() * 100.0).round()),
-            [-9000.0, -9000.0, 9000.0, -9000.0]
+            [-9000.0, 9000.0, 9000.0, -9000.0]
         );
         assert!(back.min_margin.is_nan());
         assert_eq!(&st.data()[..2], &[0xFF, 0xFF]);

@@ -168,7 +168,12 @@ fn take_frame(
         summary.decode_errors += 1;
     }
     if let Some(rec) = recorder {
-        if let Err(e) = rec.frame(t, f.frame.id.raw(), f.frame.id.is_extended(), f.frame.data()) {
+        if let Err(e) = rec.frame(
+            t,
+            f.frame.id.raw(),
+            f.frame.id.is_extended(),
+            f.frame.data(),
+        ) {
             record_error.get_or_insert(e.to_string());
         }
     }
@@ -232,7 +237,13 @@ pub fn run(
                 match source.recv(Duration::ZERO) {
                     Ok(Some(f)) => {
                         newest_frame_ns = Some(f.t_ns);
-                        take_frame(pipeline, recorder.as_deref_mut(), &mut summary, &mut record_error, &f);
+                        take_frame(
+                            pipeline,
+                            recorder.as_deref_mut(),
+                            &mut summary,
+                            &mut record_error,
+                            &f,
+                        );
                     }
                     Ok(None) => break,
                     Err(_) => {
@@ -339,7 +350,13 @@ pub fn run(
             Ok(Some(f)) => {
                 recv_error_logged = false;
                 newest_frame_ns = Some(f.t_ns);
-                take_frame(pipeline, recorder.as_deref_mut(), &mut summary, &mut record_error, &f);
+                take_frame(
+                    pipeline,
+                    recorder.as_deref_mut(),
+                    &mut summary,
+                    &mut record_error,
+                    &f,
+                );
             }
             Ok(None) => {}
             Err(e) => {

@@ -336,7 +336,7 @@ impl Pipeline {
                 status.margin_rad[side.index()] = if m.present {
                     m.plane_angle_rad
                 } else {
-                    f64::NAN
+                    f64::INFINITY
                 };
             }
             status.min_margin = a.min_normalised;

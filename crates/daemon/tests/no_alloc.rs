@@ -57,7 +57,12 @@ fn a_pipeline_cycle_does_not_allocate() {
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     let (assessed, events) = run(&mut pipe, 200, 2000);
     let after = ALLOCATIONS.load(Ordering::SeqCst);
-    assert_eq!(after - before, 0, "{} allocations in 1800 cycles", after - before);
+    assert_eq!(
+        after - before,
+        0,
+        "{} allocations in 1800 cycles",
+        after - before
+    );
     assert!(assessed > 1700, "only {assessed} cycles assessed");
     assert!(events > 0, "the ramp must change level at least once");
 }

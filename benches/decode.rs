@@ -87,7 +87,7 @@ fn mix(c: &Codec) -> Vec<TimedFrame> {
             t_ns: t + 8_001_000,
             frame: s,
         });
-        for id in foreign.iter().filter(|_| rng.next() % 2 == 0) {
+        for id in foreign.iter().filter(|_| rng.next().is_multiple_of(2)) {
             let frame = Frame::new(*id, &[0x55; 8]).expect("8 bytes");
             out.push(TimedFrame {
                 t_ns: t + 9_000_000,

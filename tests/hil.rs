@@ -531,12 +531,7 @@ fn live_faults_fail_safe_within_three_periods_and_the_daemon_stays_up() {
         .map(|f| f.t_ns)
         .max()
         .unwrap();
-    let last = w
-        .statuses
-        .iter()
-        .filter(|s| s.0 <= last_input)
-        .last()
-        .unwrap();
+    let last = w.statuses.iter().rfind(|s| s.0 <= last_input).unwrap();
     assert!(
         last.4 && last.1 == 0,
         "not back to run without faults at the end: {last:?}"

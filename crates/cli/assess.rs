@@ -211,7 +211,7 @@ pub fn resolve(c: &ConfigArgs) -> Result<Resolved, String> {
         }
         (None, Some(mut s)) => {
             if let Some(m) = c.mass {
-                if !(m > 0.0) {
+                if m.is_nan() || m <= 0.0 {
                     return Err(format!("--mass {m} kg must be positive"));
                 }
                 s.inertia_kgm2 *= m / s.mass_kg;

@@ -203,7 +203,7 @@ impl DaemonConfig {
             if r.enabled.unwrap_or(true) {
                 let dir = anchor(r.dir.ok_or_else(|| err("[recording] needs `dir`".into()))?);
                 let mb = r.max_file_mb.unwrap_or(64.0);
-                if !(mb >= 0.1 && mb <= 4096.0) {
+                if !(0.1..=4096.0).contains(&mb) {
                     return Err(err(format!(
                         "[recording] max_file_mb = {mb} is outside [0.1, 4096]"
                     )));

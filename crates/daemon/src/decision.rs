@@ -218,7 +218,8 @@ fn level_for(normalised: f64, current: AlarmLevel, t: &Thresholds) -> AlarmLevel
         } else {
             0.0
         };
-    if !(normalised >= red_exit) {
+    // A NaN margin is red.
+    if normalised.is_nan() || normalised < red_exit {
         AlarmLevel::Red
     } else if normalised < yellow_exit {
         AlarmLevel::Yellow
@@ -444,6 +445,175 @@ impl DecisionEngine {
             } else {
                 NodeState::Run
             },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+    use telestab_kernel::{
+        Attitude, Geometry, LoadCell, MassState, Monitor, MonitorConfig, Sample, Tyres,
+    };
+
+    /// Assessments of a fixed CG at a given lateral tilt (ISO heading), from the kernel.
+    fn assessment(tilt_deg: f64, t_ns: u64) -> Assessment {
+        let g = Geometry::reference();
+        let state = MassState::point(2700.0, Point3::new(0.7632, -0.0617, 0.7036), 0.8).unwrap();
+        let cfg = MonitorConfig::for_nominal_state(
+            &g,
+            &state,
+            telestab_kernel::AxleMode::Free,
+            telestab_kernel::ReactionModel::Platform,
+        )
+        .unwrap();
+        let mon =
+            Monitor::without_mass_model(g, Tyres::default(), LoadCell::default(), cfg).unwrap();
+        let att = Attitude::from_platform(tilt_deg.to_radians(), 109.74f64.to_radians());
+        mon.assess_mass(
+            &Sample::at_rest(t_ns, att, 0.0, 0.0, 0.0),
+            &state,
+            0.0,
+            false,
+        )
+        .unwrap()
+    }
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn levels_escalate_at_once_and_drop_only_after_hysteresis_and_dwell() {
+        let mut e = DecisionEngine::new(Thresholds {
+            horizon_yellow_s: 0.0,
+            horizon_red_s: 0.0,
+            ..Thresholds::default()
+        });
+        let mut events = Vec::new();
+        let mut ev = |x| events.push(x);
+        // 27.7° nominal: normalised 0.35 at ≈ 9.7° margin, 0.15 at ≈ 4.2°.
+        assert_eq!(
+            e.decide(
+                0,
+                Some(&assessment(0.0, 0)),
+                Faults::default(),
+                None,
+                &mut ev
+            )
+            .level,
+            AlarmLevel::Green
+        );
+        let red = e.decide(
+            10 * MS,
+            Some(&assessment(25.0, 10 * MS)),
+            Faults::default(),
+            None,
+            &mut ev,
+        );
+        assert_eq!(red.level, AlarmLevel::Red);
+        assert_eq!(red.critical, Some(Side::Right));
+        assert_eq!(red.cutoffs, aggravating(Side::Right));
+        // Just above the red threshold: hysteresis keeps red.
+        let a = assessment(0.0, 0);
+        let nominal_tilt_for = |target: f64| {
+            (0..2700)
+                .map(|k| k as f64 * 0.01)
+                .find(|t| assessment(*t, 0).side(Side::Right).normalised <= target)
+                .unwrap()
+        };
+        let t_red_exit = nominal_tilt_for(0.15 + 0.03);
+        let d = e.decide(
+            2000 * MS,
+            Some(&assessment(t_red_exit, 2000 * MS)),
+            Faults::default(),
+            None,
+            &mut ev,
+        );
+        assert_eq!(d.level, AlarmLevel::Red, "inside the hysteresis band");
+        // Well clear, but within the dwell of the last change? The dwell started at 10 ms.
+        let mut e2 = e.clone();
+        let d = e2.decide(200 * MS, Some(&a), Faults::default(), None, &mut ev);
+        assert_eq!(d.level, AlarmLevel::Red, "dwell not over at 200 ms");
+        let d = e.decide(
+            3000 * MS,
+            Some(&assessment(0.0, 3000 * MS)),
+            Faults::default(),
+            None,
+            &mut ev,
+        );
+        assert_eq!(d.level, AlarmLevel::Green);
+        assert_eq!(d.cutoffs.0, 0);
+        assert!(events.iter().any(|x| matches!(
+            x,
+            Event::Level {
+                to: AlarmLevel::Red,
+                ..
+            }
+        )));
+    }
+
+    #[test]
+    fn a_shrinking_margin_raises_the_level_before_the_threshold() {
+        let mut e = DecisionEngine::new(Thresholds::default());
+        let mut ev = |_| {};
+        // Tilting at 10°/s from 10°: still above the yellow threshold for a while, but the
+        // time to the limit is short.
+        let mut first_non_green = None;
+        for k in 0..60u64 {
+            let tilt = 10.0 + 0.1 * k as f64;
+            let a = assessment(tilt, k * 10 * MS);
+            let d = e.decide(k * 10 * MS, Some(&a), Faults::default(), None, &mut ev);
+            if d.level != AlarmLevel::Green && first_non_green.is_none() {
+                first_non_green = Some((a.side(Side::Right).normalised, d.time_to_limit_s));
+            }
+        }
+        let (n, ttl) = first_non_green.unwrap();
+        assert!(
+            n > 0.35,
+            "warned at normalised {n}: by prediction, not by threshold"
+        );
+        assert!(ttl < 3.0);
+    }
+
+    #[test]
+    fn any_fault_is_fail_safe_and_the_override_frees_only_retract_and_lower() {
+        let mut e = DecisionEngine::new(Thresholds::default());
+        let mut ev = |_| {};
+        let mut f = Faults::default();
+        f.set_stale(telestab_kernel::Input::Roll);
+        let d = e.decide(0, Some(&assessment(0.0, 0)), f, None, &mut ev);
+        assert_eq!(
+            (d.level, d.cutoffs, d.state),
+            (AlarmLevel::Red, Cutoffs::ALL, NodeState::FailSafe)
+        );
+        let d = e.decide(10 * MS, None, Faults::default(), None, &mut ev);
+        assert_eq!(d.state, NodeState::FailSafe, "no assessment is a fault");
+        assert!(d.faults.node & Faults::KERNEL_ERROR != 0);
+        e.request_override(20 * MS, &mut ev);
+        let d = e.decide(30 * MS, Some(&assessment(0.0, 30 * MS)), f, None, &mut ev);
+        assert!(d.override_active && d.state == NodeState::FailSafe);
+        assert!(
+            !d.cutoffs.contains(Cutoffs::BOOM_RETRACT) && !d.cutoffs.contains(Cutoffs::BOOM_LOWER)
+        );
+        assert!(
+            d.cutoffs.contains(Cutoffs::BOOM_EXTEND) && d.cutoffs.contains(Cutoffs::TRAVEL_FORWARD)
+        );
+        let end = 20 * MS + Thresholds::default().override_max_ns;
+        let d = e.decide(end, Some(&assessment(0.0, end)), f, None, &mut ev);
+        assert!(!d.override_active);
+        assert_eq!(d.cutoffs, Cutoffs::ALL);
+    }
+
+    #[test]
+    fn cut_offs_never_include_the_recovering_movements() {
+        for side in Side::ALL {
+            let a = aggravating(side);
+            let recovering = match side {
+                Side::Front => Cutoffs::BOOM_RETRACT | Cutoffs::BOOM_RAISE,
+                Side::Rear => Cutoffs::BOOM_LOWER | Cutoffs::BOOM_EXTEND,
+                Side::Left | Side::Right => Cutoffs::BOOM_LOWER | Cutoffs::BOOM_RETRACT,
+            };
+            assert_eq!(a.0 & recovering.0, 0, "{side:?}");
         }
     }
 }

@@ -123,7 +123,7 @@ impl Recorder {
         if let (Some(a), Some(s)) = (&out.assessment, &out.sample) {
             let rec = AssessmentRecord::new(a, s.attitude.tilt_rad());
             each!(self, w => w.write_json(JsonTopic::Assessment, t, &rec))?;
-            if self.cycles % 10 == 0 {
+            if self.cycles.is_multiple_of(10) {
                 let pts: Vec<[f64; 3]> =
                     a.polygon.points().iter().map(|p| [p.x, p.y, p.z]).collect();
                 let cg = [a.mass.cg_m.x, a.mass.cg_m.y, a.mass.cg_m.z];

@@ -397,13 +397,12 @@ pub fn replay<'a>(
                     topic: JsonTopic::Events,
                     t_ns,
                     value,
-                } if recorded => {
-                    if value.get("name").and_then(|n| n.as_str()) == Some(CONTROL_LOG_NAME) {
-                        if let Some(msg) = value.get("message").and_then(|m| m.as_str()) {
-                            if let Ok(v) = serde_json::from_str::<serde_json::Value>(msg) {
-                                st.control(t_ns, &v);
-                            }
-                        }
+                } if recorded
+                    && value.get("name").and_then(|n| n.as_str()) == Some(CONTROL_LOG_NAME) =>
+                {
+                    let msg = value.get("message").and_then(|m| m.as_str()).unwrap_or("");
+                    if let Ok(v) = serde_json::from_str::<serde_json::Value>(msg) {
+                        st.control(t_ns, &v);
                     }
                 }
                 _ => {}

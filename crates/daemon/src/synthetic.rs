@@ -99,16 +99,13 @@ impl SyntheticBus {
     /// Every frame due up to and including `t_end_ns`, in time order.
     pub fn frames_until(&mut self, t_end_ns: u64) -> Vec<TimedFrame> {
         let mut out = Vec::new();
-        loop {
-            let Some((k, t)) = self
-                .next_ns
-                .iter()
-                .copied()
-                .enumerate()
-                .min_by_key(|(_, t)| *t)
-            else {
-                break;
-            };
+        while let Some((k, t)) = self
+            .next_ns
+            .iter()
+            .copied()
+            .enumerate()
+            .min_by_key(|(_, t)| *t)
+        {
             if t > t_end_ns {
                 break;
             }

@@ -1,4 +1,6 @@
-//! Shared set-up: the reference machine, its codec and a pipeline.
+//! Shared set-up: the reference machine, its codec and a pipeline. Each test binary uses a
+//! part of it.
+#![allow(dead_code)]
 
 use std::path::PathBuf;
 

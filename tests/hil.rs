@@ -122,16 +122,9 @@ fn from_mcap(path: &Path) -> Scenario {
                 extended,
                 data,
             } => {
-                let id = if extended {
-                    CanId::extended(id)
-                } else {
-                    CanId::standard(id)
-                }
-                .unwrap();
-                frames.push(TimedFrame {
-                    t_ns,
-                    frame: Frame::new(id, &data).unwrap(),
-                });
+                let frame =
+                    telestab_daemon::replay::can_frame(id, extended, &data).expect("a valid frame");
+                frames.push(TimedFrame { t_ns, frame });
             }
             Record::Json {
                 topic: JsonTopic::GroundTruth,

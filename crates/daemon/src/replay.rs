@@ -256,6 +256,16 @@ impl State<'_> {
     }
 }
 
+/// The CAN frame of a recorded `/can/frames` record (`None` for an invalid id or length).
+pub fn can_frame(id: u32, extended: bool, data: &[u8]) -> Option<Frame> {
+    let id = if extended {
+        CanId::extended(id)
+    } else {
+        CanId::standard(id)
+    };
+    id.and_then(|c| Frame::new(c, data))
+}
+
 fn input_err(path: &Path, e: impl std::fmt::Display) -> ReplayError {
     ReplayError::Input {
         path: path.to_path_buf(),
@@ -359,12 +369,7 @@ pub fn replay<'a>(
                     extended,
                     data,
                 } => {
-                    let id = if extended {
-                        CanId::extended(id)
-                    } else {
-                        CanId::standard(id)
-                    };
-                    let Some(frame) = id.and_then(|c| Frame::new(c, &data)) else {
+                    let Some(frame) = can_frame(id, extended, &data) else {
                         st.summary.decode_errors += 1;
                         continue;
                     };

@@ -228,6 +228,16 @@ fn finish(normal_n: [f64; 4], rear_resultant_y_m: f64, equilibrium: bool) -> Rea
     }
 }
 
+/// Lateral position of the rear pair's resultant, m (0 when the pair carries nothing).
+fn rear_resultant_y(n: &[f64; 4], y_rr: f64, y_rl: f64) -> f64 {
+    let rear = n[2] + n[3];
+    if rear.abs() > 0.0 {
+        (n[2] * y_rr + n[3] * y_rl) / rear
+    } else {
+        0.0
+    }
+}
+
 /// Splits a rear-axle resultant `n` at lateral position `y` between the rear wheels at
 /// `y_rr` and `y_rl` (lever rule). Returns `(rr, rl)`.
 fn split_rear(n: f64, y: f64, y_rr: f64, y_rl: f64) -> (f64, f64) {
@@ -347,13 +357,7 @@ pub fn reactions(
                 tyres.vertical_stiffness_n_per_m,
                 platform_rhs(&g, &load_g),
             )?;
-            let rear = n[2] + n[3];
-            let y_res = if rear.abs() > 0.0 {
-                (n[2] * rr.y + n[3] * rl.y) / rear
-            } else {
-                0.0
-            };
-            Ok(finish(n, y_res, eq))
+            Ok(finish(n, rear_resultant_y(&n, rr.y, rl.y), eq))
         }
         (Support::FourWheel { axle_angle_rad }, ReactionModel::Paper) => {
             let r = global_from_machine;
@@ -376,13 +380,7 @@ pub fn reactions(
                 tyres.vertical_stiffness_n_per_m,
                 Vector3::new(-f.z, -m.x, m.y),
             )?;
-            let rear = n[2] + n[3];
-            let y_res = if rear.abs() > 0.0 {
-                (n[2] * rr.y + n[3] * rl.y) / rear
-            } else {
-                0.0
-            };
-            Ok(finish(n, y_res, eq))
+            Ok(finish(n, rear_resultant_y(&n, rr.y, rl.y), eq))
         }
     }
 }
@@ -412,13 +410,11 @@ pub fn reactions_on_ground(
         tyres.vertical_stiffness_n_per_m,
         platform_rhs(cg_ground_m, load_ground),
     )?;
-    let rear = n[2] + n[3];
-    let y_res = if rear.abs() > 0.0 {
-        (n[2] * wheels[2].y + n[3] * wheels[3].y) / rear
-    } else {
-        0.0
-    };
-    Ok(finish(n, y_res, eq))
+    Ok(finish(
+        n,
+        rear_resultant_y(&n, wheels[2].y, wheels[3].y),
+        eq,
+    ))
 }
 
 #[cfg(test)]

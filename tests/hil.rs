@@ -13,8 +13,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use telestab_can::{
-    CanId, CandumpReader, CandumpWriter, Codec, Frame, LogEntry, NodeState, TimedFrame,
-    HEARTBEAT_MESSAGE, MARGINS_MESSAGE, STATUS_MESSAGE,
+    CandumpReader, CandumpWriter, Codec, Frame, LogEntry, NodeState, TimedFrame, HEARTBEAT_MESSAGE,
+    MARGINS_MESSAGE, STATUS_MESSAGE,
 };
 use telestab_daemon::synthetic::{Ramp, SyntheticBus};
 use telestab_kernel::{tilt_limit, AxleMode, Input, ReactionModel};

@@ -152,6 +152,11 @@ pub enum Event {
         /// New faults.
         to: Faults,
     },
+    /// The kernel refused a sample (or recovered: `None`).
+    Kernel {
+        /// The error, `None` when assessments resumed.
+        error: Option<telestab_kernel::KernelError>,
+    },
     /// An override started.
     OverrideStarted {
         /// When it will end, ns.

@@ -33,6 +33,10 @@ pub struct PipelineOptions {
     pub thresholds: Thresholds,
     /// Length of the key-on self-test, ns.
     pub self_test_ns: u64,
+    /// Time constant of the first-order low-pass applied to the vehicle accelerations before
+    /// the quasi-static kernel, s (0: unfiltered). IMU vibration and jolts from stopping the
+    /// boom would otherwise reach the margins as spikes.
+    pub accel_filter_s: f64,
 }
 
 impl Default for PipelineOptions {
@@ -43,6 +47,7 @@ impl Default for PipelineOptions {
             model: ReactionModel::Platform,
             thresholds: Thresholds::default(),
             self_test_ns: 400_000_000,
+            accel_filter_s: 0.1,
         }
     }
 }
@@ -90,6 +95,8 @@ pub struct Pipeline {
     heartbeat_counter: u8,
     self_test_failed: bool,
     bus_faults: u8,
+    last_kernel_error: Option<KernelError>,
+    accel_filtered: Option<(u64, nalgebra::Vector3<f64>)>,
     last_dropped: u64,
     overflow_until_ns: u64,
     cycles: u64,
@@ -171,6 +178,8 @@ impl Pipeline {
             heartbeat_counter: 0,
             self_test_failed: false,
             bus_faults: 0,
+            last_kernel_error: None,
+            accel_filtered: None,
             last_dropped: 0,
             overflow_until_ns: 0,
             cycles: 0,
@@ -304,7 +313,24 @@ impl Pipeline {
         if self.self_test_failed {
             faults.node |= Faults::SELF_TEST_FAILED;
         }
-        let sample = self.sample(t, &mut faults);
+        let mut sample = self.sample(t, &mut faults);
+        match &mut sample {
+            Some(s) => {
+                let raw = s.accel_mps2;
+                let filtered = match self.accel_filtered {
+                    Some((t0, prev)) if self.options.accel_filter_s > 0.0 => {
+                        let dt = t.saturating_sub(t0) as f64 * 1e-9;
+                        prev + (raw - prev) * (dt / (self.options.accel_filter_s + dt))
+                    }
+                    _ => raw,
+                };
+                self.accel_filtered = Some((t, filtered));
+                s.accel_mps2 = filtered;
+            }
+            // A cycle without a sample keeps the filter's state: after a long gap the next
+            // measurement's weight approaches 1 by itself.
+            None => {}
+        }
         let (assessment, kernel_error) = match sample {
             Some(s) => match self.monitor.step(&s) {
                 Ok(a) => (Some(a), None),
@@ -312,6 +338,12 @@ impl Pipeline {
             },
             None => (None, None),
         };
+        if kernel_error != self.last_kernel_error {
+            events(Event::Kernel {
+                error: kernel_error,
+            });
+            self.last_kernel_error = kernel_error;
+        }
         let decision = self.decision.decide(
             t,
             assessment.as_ref(),

@@ -201,6 +201,8 @@ pub fn describe(event: &Event) -> (LogLevel, String) {
                 fault_names(&to).join(",")
             ),
         ),
+        Event::Kernel { error: Some(e) } => (LogLevel::Error, format!("kernel: {e}")),
+        Event::Kernel { error: None } => (LogLevel::Info, "kernel: assessing again".into()),
         Event::OverrideStarted { until_ns } => (
             LogLevel::Warning,
             format!("override started, ends at {until_ns} ns"),

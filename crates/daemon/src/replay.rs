@@ -61,11 +61,13 @@ pub struct ReplaySummary {
     pub first_cutoff_s: Option<f64>,
     /// First tyre lift-off in the trace's ground truth, s.
     pub first_liftoff_s: Option<f64>,
-    /// Platform tilt at the first lift-off (ground truth), degrees.
+    /// Platform tilt at the first lift-off (ground truth `platform_tilt_rad`), degrees.
     pub liftoff_tilt_deg: Option<f64>,
+    /// Platform tilt (ground truth) at the first cut-off, degrees.
+    pub platform_tilt_at_cutoff_deg: Option<f64>,
     /// Critical plane-angle margin at the first cut-off, degrees.
     pub margin_at_cutoff_deg: Option<f64>,
-    /// Tilt (assessed) at the first cut-off, degrees.
+    /// Chassis tilt from the inclinometer at the first cut-off, degrees.
     pub tilt_at_cutoff_deg: Option<f64>,
     /// The cut-off came before the lift-off (None without ground truth or a cut-off).
     pub cutoff_before_liftoff: Option<bool>,
@@ -184,6 +186,7 @@ impl State<'_> {
             self.summary.first_cutoff_s = Some(self.rel_s(t));
             self.summary.margin_at_cutoff_deg = margin;
             self.summary.tilt_at_cutoff_deg = tilt.map(f64::to_degrees);
+            self.summary.platform_tilt_at_cutoff_deg = self.truth_tilt_rad.map(f64::to_degrees);
         }
         // Timeline: on every level or cut-off change, and once a second.
         let changed = self.last_level != Some(d.level) || self.last_cutoffs != d.cutoffs.0;
@@ -227,7 +230,12 @@ impl State<'_> {
 
     fn ground_truth(&mut self, t: u64, v: &serde_json::Value) {
         self.see(t);
-        if let Some(tilt) = v.get("tilt_rad").and_then(|x| x.as_f64()) {
+        // The platform's tilt (the test's independent variable); older traces carry `tilt_rad`.
+        if let Some(tilt) = v
+            .get("platform_tilt_rad")
+            .or_else(|| v.get("tilt_rad"))
+            .and_then(|x| x.as_f64())
+        {
             self.truth_tilt_rad = Some(tilt);
         }
         let lifted = v
@@ -303,6 +311,7 @@ pub fn replay<'a>(
             first_liftoff_s: None,
             liftoff_tilt_deg: None,
             margin_at_cutoff_deg: None,
+            platform_tilt_at_cutoff_deg: None,
             tilt_at_cutoff_deg: None,
             cutoff_before_liftoff: None,
             faults: Vec::new(),

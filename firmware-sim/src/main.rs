@@ -1,0 +1,330 @@
+//! `telestab-sim`: the virtual tilt-rotary platform's command line.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use telestab_sim::iso::{self, Attach, IsoResult};
+use telestab_sim::outputs::{CanTx, CandumpOutput, McapOutput, SimOutput, SinkOutput};
+use telestab_sim::run::Pace;
+use telestab_sim::sensors::Sensors;
+use telestab_sim::sweep::{run_sweep, SweepSpec};
+use telestab_sim::{accept, plot, AntiSlide, PivotConfig, SimError, SimMachine};
+
+#[derive(Parser)]
+#[command(
+    name = "telestab-sim",
+    version,
+    about = "Virtual tilt-rotary test platform (rapier3d) for telestab"
+)]
+struct Cli {
+    /// Machine file (default: the compiled-in machines/reference.toml).
+    #[arg(long, global = true)]
+    machine: Option<PathBuf>,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// ISO 22915-14 Tests 1–5: table (iso.json, iso.md) and SVG plots.
+    Iso {
+        /// Test type(s), 1–5.
+        #[arg(long = "test", value_parser = clap::value_parser!(u8).range(1..=5))]
+        tests: Vec<u8>,
+        /// All five tests (Test 4 in configurations A, B and C).
+        #[arg(long)]
+        all: bool,
+        /// Pivot configuration: free | locked | stops (default: stops; Test 4: all three).
+        #[arg(long, value_parser = parse_pivot)]
+        pivot: Option<PivotConfig>,
+        /// Only the Test 1 rows with these labels (T6-1 …).
+        #[arg(long = "row")]
+        rows: Vec<String>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Tyre reactions against heading at a fixed tilt (Figs 9, 18): sweep.json, sweep.svg.
+    Sweep {
+        /// Platform tilt, degrees.
+        #[arg(long)]
+        tilt: f64,
+        /// Boom angle, degrees.
+        #[arg(long, default_value_t = 10.0)]
+        boom: f64,
+        /// Extension, m.
+        #[arg(long, default_value_t = 0.0)]
+        ext: f64,
+        /// Payload, kg.
+        #[arg(long, default_value_t = 0.0)]
+        payload: f64,
+        /// Pivot configuration (default: stops, the real machine).
+        #[arg(long, value_parser = parse_pivot, default_value = "stops")]
+        pivot: PivotConfig,
+        /// Heading step, degrees (360 / step headings).
+        #[arg(long, default_value_t = 1.0)]
+        step: f64,
+        /// Worker threads.
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// One ISO case with sensor nodes on the CAN bus: candump log, MCAP trace, SocketCAN.
+    Run {
+        /// Test type, 1–5.
+        #[arg(long = "test", value_parser = clap::value_parser!(u8).range(1..=5))]
+        test: u8,
+        /// Pivot configuration.
+        #[arg(long, value_parser = parse_pivot)]
+        pivot: Option<PivotConfig>,
+        /// Test 1 row (default T6-1).
+        #[arg(long)]
+        row: Option<String>,
+        /// Sensor noise seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// candump -L log to write.
+        #[arg(long)]
+        candump: Option<PathBuf>,
+        /// MCAP trace to write (frames + ground truth).
+        #[arg(long)]
+        mcap: Option<PathBuf>,
+        /// Ground truth in the MCAP every N steps.
+        #[arg(long, default_value_t = 10)]
+        truth_every: u64,
+        /// Send on this SocketCAN interface (vcan0), paced in real time.
+        #[arg(long)]
+        socketcan: Option<String>,
+        /// Pace in real time even without SocketCAN.
+        #[arg(long)]
+        realtime: bool,
+        /// Tilt rate, deg/s (default: the machine file's [sim.platform]).
+        #[arg(long)]
+        tilt_rate: Option<f64>,
+        /// End this many simulated seconds after the first lift-off (default: at the overturn).
+        #[arg(long)]
+        stop_after_liftoff: Option<f64>,
+    },
+    /// The acceptance check: free pivot, slow tilt, several headings (accept.json, accept.md).
+    Accept {
+        /// Headings, degrees.
+        #[arg(long = "heading", default_values_t = [0.0, 45.0, 90.0, 109.74, 135.0, 180.0, 225.0, 270.0, 315.0])]
+        headings: Vec<f64>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn parse_pivot(s: &str) -> Result<PivotConfig, String> {
+    PivotConfig::from_name(s).ok_or_else(|| format!("unknown pivot '{s}' (free|locked|stops)"))
+}
+
+fn write(path: &Path, text: &str) -> Result<(), SimError> {
+    std::fs::write(path, text).map_err(|e| SimError::io(path.display().to_string(), e))
+}
+
+fn mkdir(dir: &Path) -> Result<(), SimError> {
+    std::fs::create_dir_all(dir).map_err(|e| SimError::io(dir.display().to_string(), e))
+}
+
+fn machine(cli: &Cli) -> Result<SimMachine, SimError> {
+    match &cli.machine {
+        Some(p) => SimMachine::load(p),
+        None => Ok(SimMachine::reference()),
+    }
+}
+
+fn print_result(r: &IsoResult) {
+    let f = |v: Option<f64>| v.map_or("—".to_string(), |x| format!("{x:.2}"));
+    println!(
+        "Test {} {:6} {:6} critical {:>6}° ({:4}) kernel {:>6}° paper {:>6}° ISO min {:5.2}° {}  [{:.0}× real time]",
+        r.test,
+        r.pivot.name(),
+        r.label,
+        f(r.critical_tilt_deg),
+        r.lifting.as_deref().unwrap_or("—"),
+        f(r.kernel_tilt_deg),
+        f(r.paper_measured_deg),
+        r.iso_min_deg,
+        if r.pass { "pass" } else { "FAIL" },
+        r.realtime_factor
+    );
+}
+
+fn run() -> Result<(), SimError> {
+    let cli = Cli::parse();
+    let m = machine(&cli)?;
+    match &cli.cmd {
+        Cmd::Iso {
+            tests,
+            all,
+            pivot,
+            rows,
+            out,
+        } => {
+            mkdir(out)?;
+            let tests: Vec<u8> = if *all || tests.is_empty() {
+                vec![1, 2, 3, 4, 5]
+            } else {
+                tests.clone()
+            };
+            let mut results = Vec::new();
+            for t in tests {
+                for case in iso::cases(&m, t, *pivot) {
+                    if !rows.is_empty() && !rows.iter().any(|r| r.eq_ignore_ascii_case(&case.label))
+                    {
+                        continue;
+                    }
+                    let r = iso::run_case(&m, &case, Attach::none())?;
+                    print_result(&r);
+                    plot::iso_plot(out, &r)?;
+                    mkdir(&out.join("curves"))?;
+                    write(
+                        &out.join("curves").join(format!("{}.csv", r.slug())),
+                        &iso::curve_csv(&r),
+                    )?;
+                    results.push(r);
+                }
+            }
+            let json = serde_json::to_string_pretty(&results)
+                .map_err(|e| SimError::Output(e.to_string()))?;
+            write(&out.join("iso.json"), &json)?;
+            write(&out.join("iso.md"), &iso::markdown(&results))?;
+            println!("wrote {}/iso.json, iso.md and the SVG plots", out.display());
+        }
+        Cmd::Sweep {
+            tilt,
+            boom,
+            ext,
+            payload,
+            pivot,
+            step,
+            threads,
+            out,
+        } => {
+            mkdir(out)?;
+            let count = (360.0 / step).round().max(1.0) as usize;
+            let spec = SweepSpec {
+                tilt_deg: *tilt,
+                boom_angle_deg: *boom,
+                extension_m: *ext,
+                payload_kg: *payload,
+                pivot: *pivot,
+                from_deg: 0.0,
+                step_deg: *step,
+                count,
+                threads: *threads,
+            };
+            let sw = run_sweep(&m, spec)?;
+            let json =
+                serde_json::to_string_pretty(&sw).map_err(|e| SimError::Output(e.to_string()))?;
+            write(&out.join("sweep.json"), &json)?;
+            plot::sweep_plot(&out.join("sweep.svg"), &sw)?;
+            let phase_i: Vec<_> = sw.points.iter().filter(|p| p.phase_i).collect();
+            let worst = phase_i.iter().map(|p| p.max_dev_pct_w).fold(0.0, f64::max);
+            println!(
+                "{} headings in {:.1} s wall; {} in Phase I (all tyres loaded, axle off its stops), max |sim − kernel(sim CG)| there = {:.2} % W; {} overturned; wrote {}/sweep.json, sweep.svg",
+                sw.points.len(),
+                sw.wall_s,
+                phase_i.len(),
+                worst,
+                sw.points.iter().filter(|p| p.overturned).count(),
+                out.display()
+            );
+        }
+        Cmd::Run {
+            test,
+            pivot,
+            row,
+            seed,
+            candump,
+            mcap,
+            truth_every,
+            socketcan,
+            realtime,
+            tilt_rate,
+            stop_after_liftoff,
+        } => {
+            let mut m = m.clone();
+            if let Some(r) = tilt_rate {
+                m.sim.tilt_rate_rad_s = r.to_radians();
+            }
+            let cases = iso::cases(&m, *test, *pivot);
+            let case = match row {
+                Some(r) => cases.iter().find(|c| c.label.eq_ignore_ascii_case(r)),
+                None => cases.first(),
+            }
+            .ok_or_else(|| SimError::Scenario("no such ISO case".into()))?;
+            let tx = CanTx::new(&m.path, &m.sim.sensors)?;
+            let sensors = Sensors::new(&m.sim.sensors, *seed);
+            let mut outputs: Vec<Box<dyn SimOutput>> = Vec::new();
+            if let Some(p) = candump {
+                outputs.push(Box::new(CandumpOutput::create(p, "can0")?));
+            }
+            if let Some(p) = mcap {
+                let mut meta = std::collections::BTreeMap::new();
+                meta.insert("source".to_string(), "telestab-sim".to_string());
+                meta.insert("machine".to_string(), m.name.clone());
+                meta.insert(
+                    "scenario".to_string(),
+                    format!(
+                        "iso test {} {} {}",
+                        case.test,
+                        case.pivot.name(),
+                        case.label
+                    ),
+                );
+                meta.insert("seed".to_string(), seed.to_string());
+                outputs.push(Box::new(McapOutput::create(p, *truth_every, meta)?));
+            }
+            let mut pace = if *realtime {
+                Pace::RealTime
+            } else {
+                Pace::Fast
+            };
+            if let Some(iface) = socketcan {
+                let sink = telestab_can::SocketCanSink::open(iface)
+                    .map_err(|e| SimError::Output(e.to_string()))?;
+                outputs.push(Box::new(SinkOutput::new(sink)));
+                pace = Pace::RealTime;
+            }
+            let r = iso::run_case(
+                &m,
+                case,
+                Attach {
+                    bus: Some((sensors, tx)),
+                    outputs,
+                    pace,
+                    stop_after_liftoff_s: *stop_after_liftoff,
+                },
+            )?;
+            print_result(&r);
+        }
+        Cmd::Accept { headings, out } => {
+            mkdir(out)?;
+            let mut rows = accept::run_accept(&m, headings, AntiSlide::Tyre)?;
+            rows.extend(accept::run_accept(&m, headings, AntiSlide::Fig9b)?);
+            let md = accept::markdown(&rows);
+            print!("{md}");
+            write(&out.join("accept.md"), &md)?;
+            let json =
+                serde_json::to_string_pretty(&rows).map_err(|e| SimError::Output(e.to_string()))?;
+            write(&out.join("accept.json"), &json)?;
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("telestab-sim: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

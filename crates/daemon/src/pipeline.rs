@@ -314,22 +314,19 @@ impl Pipeline {
             faults.node |= Faults::SELF_TEST_FAILED;
         }
         let mut sample = self.sample(t, &mut faults);
-        match &mut sample {
-            Some(s) => {
-                let raw = s.accel_mps2;
-                let filtered = match self.accel_filtered {
-                    Some((t0, prev)) if self.options.accel_filter_s > 0.0 => {
-                        let dt = t.saturating_sub(t0) as f64 * 1e-9;
-                        prev + (raw - prev) * (dt / (self.options.accel_filter_s + dt))
-                    }
-                    _ => raw,
-                };
-                self.accel_filtered = Some((t, filtered));
-                s.accel_mps2 = filtered;
-            }
-            // A cycle without a sample keeps the filter's state: after a long gap the next
-            // measurement's weight approaches 1 by itself.
-            None => {}
+        // A cycle without a sample keeps the filter's state: after a long gap the next
+        // measurement's weight approaches 1 by itself.
+        if let Some(s) = &mut sample {
+            let raw = s.accel_mps2;
+            let filtered = match self.accel_filtered {
+                Some((t0, prev)) if self.options.accel_filter_s > 0.0 => {
+                    let dt = t.saturating_sub(t0) as f64 * 1e-9;
+                    prev + (raw - prev) * (dt / (self.options.accel_filter_s + dt))
+                }
+                _ => raw,
+            };
+            self.accel_filtered = Some((t, filtered));
+            s.accel_mps2 = filtered;
         }
         let (assessment, kernel_error) = match sample {
             Some(s) => match self.monitor.step(&s) {

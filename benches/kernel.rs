@@ -51,13 +51,29 @@ fn bench_step(c: &mut Criterion) {
     ] {
         let config = MonitorConfig::for_machine(&machine, axle, ReactionModel::Platform).unwrap();
         c.bench_function(&format!("monitor_step_{name}"), |b| {
+            let mut inputs = inputs.clone();
+            let n = inputs.len();
             let mut i = 0usize;
             let mut mon = Monitor::new(machine, config).unwrap();
             b.iter(|| {
-                let mut s = inputs[i % inputs.len()];
+                // Time only moves forward; the sample is changed in place, not copied.
+                let s = &mut inputs[i % n];
                 s.t_ns = i as u64;
                 i += 1;
-                black_box(mon.step(black_box(&s)).ok())
+                let assessment = mon.step(black_box(s));
+                black_box(&assessment);
+            })
+        });
+        c.bench_function(&format!("monitor_step_ref_{name}"), |b| {
+            let mut inputs = inputs.clone();
+            let n = inputs.len();
+            let mut i = 0usize;
+            let mut mon = Monitor::new(machine, config).unwrap();
+            b.iter(|| {
+                let s = &mut inputs[i % n];
+                s.t_ns = i as u64;
+                i += 1;
+                black_box(mon.step_ref(black_box(s)).map(|a| a.min_margin_rad))
             })
         });
     }

@@ -109,8 +109,11 @@ impl MassState {
     }
 }
 
+/// Adds a point mass `m` at `r` from the reference point: `m·(|r|²·1 − r·rᵀ)`.
 fn add_point_inertia(inertia: &mut Matrix3<f64>, m: f64, r: &Vector3<f64>) {
-    *inertia += (Matrix3::identity() * r.norm_squared() - r * r.transpose()) * m;
+    let (xx, yy, zz) = (m * r.x * r.x, m * r.y * r.y, m * r.z * r.z);
+    let (xy, xz, yz) = (m * r.x * r.y, m * r.x * r.z, m * r.y * r.z);
+    *inertia += Matrix3::new(yy + zz, -xy, -xz, -xy, xx + zz, -yz, -xz, -yz, xx + yy);
 }
 
 impl BoomModel {
@@ -122,7 +125,7 @@ impl BoomModel {
     /// `(u, n)`: boom axis and boom normal for a measured angle.
     pub fn axes(&self, measured_rad: f64) -> (Vector3<f64>, Vector3<f64>) {
         let t = self.effective_angle_rad(measured_rad);
-        let (s, c) = libm::sincos(t);
+        let (s, c) = crate::trig::sin_cos(t);
         (Vector3::new(c, 0.0, s), Vector3::new(-s, 0.0, c))
     }
 
@@ -210,13 +213,11 @@ impl MassModel {
         )?;
         check_input(payload_kg, 0.0, self.max_payload_kg * 1.5, Input::Payload)?;
 
-        let base = b.point(boom_angle_rad, b.base_cg_along_m, b.base_cg_normal_m);
-        let moving = b.point(
-            boom_angle_rad,
-            b.moving_cg_along_m + extension_m,
-            b.moving_cg_normal_m,
-        );
-        let payload = b.tip(boom_angle_rad, extension_m) + b.load_centre_from_tip_m;
+        let (u, n) = b.axes(boom_angle_rad);
+        let at = |along_m: f64, normal_m: f64| b.pivot_m + u * along_m + n * normal_m;
+        let base = at(b.base_cg_along_m, b.base_cg_normal_m);
+        let moving = at(b.moving_cg_along_m + extension_m, b.moving_cg_normal_m);
+        let payload = at(b.tip_along_m + extension_m, b.tip_normal_m) + b.load_centre_from_tip_m;
         let parts = [
             (self.chassis_mass_kg, self.chassis_cg_m),
             (b.base_mass_kg, base),

@@ -28,24 +28,26 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
+use crate::trig::sin_cos;
+
 /// Gravitational acceleration used throughout (the paper's value), m/s².
 pub const GRAVITY_MPS2: f64 = 9.81;
 
 /// `R_y(angle)`: right-hand rotation about +y.
 pub fn rot_y(angle_rad: f64) -> Rotation3<f64> {
-    let (s, c) = libm::sincos(angle_rad);
+    let (s, c) = sin_cos(angle_rad);
     Rotation3::from_matrix_unchecked(Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c))
 }
 
 /// `R_x(angle)`: right-hand rotation about +x.
 pub fn rot_x(angle_rad: f64) -> Rotation3<f64> {
-    let (s, c) = libm::sincos(angle_rad);
+    let (s, c) = sin_cos(angle_rad);
     Rotation3::from_matrix_unchecked(Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c))
 }
 
 /// `R_z(angle)`: right-hand rotation about +z.
 pub fn rot_z(angle_rad: f64) -> Rotation3<f64> {
-    let (s, c) = libm::sincos(angle_rad);
+    let (s, c) = sin_cos(angle_rad);
     Rotation3::from_matrix_unchecked(Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0))
 }
 
@@ -86,8 +88,8 @@ impl Attitude {
 
     /// Unit vector of gravity ("down") in the machine frame.
     pub fn down_in_machine(&self) -> Vector3<f64> {
-        let (sp, cp) = libm::sincos(self.pitch_rad);
-        let (sr, cr) = libm::sincos(self.roll_rad);
+        let (sp, cp) = sin_cos(self.pitch_rad);
+        let (sr, cr) = sin_cos(self.roll_rad);
         Vector3::new(sp, -sr * cp, -cr * cp)
     }
 

@@ -221,12 +221,15 @@ impl Edge {
 }
 
 impl SupportPolygon {
+    /// No vertices: a placeholder to be overwritten.
+    pub(crate) const EMPTY: SupportPolygon = SupportPolygon {
+        ids: [ContactId::Pivot; MAX_CONTACTS],
+        points: [Point3::new(0.0, 0.0, 0.0); MAX_CONTACTS],
+        len: 0,
+    };
+
     fn from_ccw_unchecked(contacts: &[(ContactId, Point3<f64>)]) -> SupportPolygon {
-        let mut poly = SupportPolygon {
-            ids: [ContactId::Pivot; MAX_CONTACTS],
-            points: [Point3::origin(); MAX_CONTACTS],
-            len: 0,
-        };
+        let mut poly = SupportPolygon::EMPTY;
         for (i, (id, p)) in contacts.iter().take(MAX_CONTACTS).enumerate() {
             poly.ids[i] = *id;
             poly.points[i] = *p;
@@ -276,6 +279,20 @@ impl SupportPolygon {
             }
         }
         Ok(poly)
+    }
+
+    /// The polygon of the vertices `keep` accepts, in the same order (a convex polygon stays
+    /// convex); `None` when fewer than three remain.
+    pub fn retain(&self, keep: impl Fn(ContactId) -> bool) -> Option<SupportPolygon> {
+        let mut out = SupportPolygon::EMPTY;
+        for (id, p) in self.ids().iter().zip(self.points()) {
+            if keep(*id) {
+                out.ids[out.len] = *id;
+                out.points[out.len] = *p;
+                out.len += 1;
+            }
+        }
+        (out.len >= 3).then_some(out)
     }
 
     /// Number of vertices.

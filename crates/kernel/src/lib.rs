@@ -20,6 +20,7 @@ mod pyramid;
 mod rear_axle;
 mod tilt;
 mod transfer;
+mod trig;
 
 pub use cg::{cg_from_dual_weighing, BoomModel, MassModel, MassState, TiltedWeighing, WheelLoads};
 pub use error::{Field, KernelError};
@@ -30,7 +31,7 @@ pub use input::Input;
 pub use loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
 pub use machine::{LoadCell, Machine, Tyres};
 pub use monitor::{Assessment, LoadCellCheck, Monitor, MonitorConfig, Nominal, Sample, SideMargin};
-pub use pyramid::{Face, Pyramid};
+pub use pyramid::{Face, Pyramid, PyramidBase};
 pub use rear_axle::{
     compensate, delta_at_stop, table5_paper_convention, AxleMode, Compensation, Phase, Table5Row,
 };

@@ -30,6 +30,17 @@ pub struct Load {
 }
 
 impl Load {
+    /// Every component of force and moment is finite.
+    pub fn is_finite(&self) -> bool {
+        let (f, m) = (&self.force_n, &self.moment_nm);
+        f.x.is_finite()
+            && f.y.is_finite()
+            && f.z.is_finite()
+            && m.x.is_finite()
+            && m.y.is_finite()
+            && m.z.is_finite()
+    }
+
     /// The load of gravity alone on `mass_kg` for a unit `down` direction.
     pub fn gravity(mass_kg: f64, down: &Vector3<f64>) -> Load {
         Load {

@@ -9,19 +9,22 @@
 //!
 //! Same inputs, same outputs, bit for bit: time is passed in, nothing is read from the world.
 
-use nalgebra::{Point3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
+
+use crate::geometry::SupportPolygon;
 
 use crate::cg::MassModel;
 use crate::cg::MassState;
 use crate::error::{check_input, check_param, Field, KernelError};
 use crate::frames::Attitude;
-use crate::geometry::{ContactId, Geometry, Side, SupportPolygon, MAX_CONTACTS};
+use crate::geometry::{ContactId, Geometry, Side};
 use crate::indices::{critical_roll_rate, lltr, ltr, ssf, stability_index, Indices};
 use crate::loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
 use crate::machine::{LoadCell, Machine, Tyres};
-use crate::pyramid::Pyramid;
+use crate::pyramid::{Pyramid, PyramidBase};
 use crate::rear_axle::{AxleMode, Phase};
 use crate::transfer::{reactions, ReactionModel, Reactions, Support, WHEELS};
+use crate::trig;
 use crate::Input;
 
 /// One cycle's measured inputs (SI, machine frame; see [`crate::frames`]).
@@ -215,6 +218,17 @@ pub struct SideMargin {
     pub ends: (ContactId, ContactId),
 }
 
+impl SideMargin {
+    /// A side the support polygon has no edge on.
+    pub const ABSENT: SideMargin = SideMargin {
+        present: false,
+        plane_angle_rad: f64::INFINITY,
+        force_angle_rad: f64::INFINITY,
+        normalised: f64::INFINITY,
+        ends: (ContactId::Pivot, ContactId::Pivot),
+    };
+}
+
 /// The load-cell cross-check.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LoadCellCheck {
@@ -271,21 +285,113 @@ pub struct Assessment {
 }
 
 impl Assessment {
+    /// A placeholder that [`Monitor`] fills in place.
+    fn empty() -> Assessment {
+        let zero = Point3::origin();
+        Assessment {
+            t_ns: 0,
+            mass: MassState {
+                mass_kg: 0.0,
+                cg_m: zero,
+                inertia_kgm2: Matrix3::zeros(),
+                payload_cg_m: zero,
+                moving_cg_m: zero,
+            },
+            payload_kg: 0.0,
+            load: Load {
+                force_n: Vector3::zeros(),
+                moment_nm: Vector3::zeros(),
+            },
+            reactions: Reactions {
+                normal_n: [0.0; 4],
+                rear_axle_n: 0.0,
+                rear_resultant_y_m: 0.0,
+                lifted: [false; 4],
+                equilibrium: false,
+            },
+            phase: Phase::PhaseI,
+            support: Support::FreePivot,
+            polygon: SupportPolygon::EMPTY,
+            pyramid: Pyramid::EMPTY,
+            sides: [SideMargin::ABSENT; 4],
+            critical: Side::Front,
+            min_margin_rad: 0.0,
+            min_normalised: 0.0,
+            indices: Indices {
+                ssf: 0.0,
+                ltr: 0.0,
+                lltr: 0.0,
+                si: 0.0,
+                critical_roll_rad: 0.0,
+                critical_roll_rate_rad_s: 0.0,
+            },
+            load_cell: None,
+        }
+    }
+
     /// Margins of one side.
     pub fn side(&self, side: Side) -> &SideMargin {
         &self.sides[side.index()]
     }
 }
 
-/// The stability monitor of one machine.
+/// The pyramid bases of the supports a monitor meets every cycle, built once: the free-pivot
+/// triangle and the four-wheel polygon with the axle centred and at either stop.
+#[derive(Clone, Copy, Debug)]
+struct Bases {
+    free_pivot: PyramidBase,
+    centred: PyramidBase,
+    /// Axle at `+stop`, then at `−stop`.
+    at_stop: [PyramidBase; 2],
+    stop_rad: f64,
+}
+
+impl Bases {
+    fn new(g: &Geometry) -> Bases {
+        let stop = g.axle_stop_rad;
+        Bases {
+            free_pivot: PyramidBase::new(&g.free_pivot_triangle()),
+            centred: PyramidBase::new(&g.four_wheel_polygon(0.0)),
+            at_stop: [
+                PyramidBase::new(&g.four_wheel_polygon(stop)),
+                PyramidBase::new(&g.four_wheel_polygon(-stop)),
+            ],
+            stop_rad: stop,
+        }
+    }
+
+    /// The four-wheel base for an axle angle, when it is one of the prepared ones.
+    fn four_wheel(&self, axle_angle_rad: f64) -> Option<&PyramidBase> {
+        if axle_angle_rad == 0.0 {
+            Some(&self.centred)
+        } else if axle_angle_rad == self.stop_rad {
+            Some(&self.at_stop[0])
+        } else if axle_angle_rad == -self.stop_rad {
+            Some(&self.at_stop[1])
+        } else {
+            None
+        }
+    }
+}
+
+/// The stability monitor of one machine: the machine model (fixed once built), the clock,
+/// and the buffer the assessment is built in.
 #[derive(Clone, Copy, Debug)]
 pub struct Monitor {
+    model: Model,
+    last_t_ns: Option<u64>,
+    assessment: Assessment,
+}
+
+/// Everything a monitor knows of its machine, fixed once built.
+#[derive(Clone, Copy, Debug)]
+struct Model {
     geometry: Geometry,
     tyres: Tyres,
     load_cell: LoadCell,
     mass: Option<MassModel>,
     config: MonitorConfig,
-    last_t_ns: Option<u64>,
+    bases: Bases,
 }
 
 impl Monitor {
@@ -293,14 +399,14 @@ impl Monitor {
     pub fn new(machine: Machine, config: MonitorConfig) -> Result<Monitor, KernelError> {
         machine.validate()?;
         config.validate()?;
-        Ok(Monitor {
+        Ok(Monitor::of(Model {
             geometry: machine.geometry,
             tyres: machine.tyres,
             load_cell: machine.load_cell,
             mass: Some(machine.mass),
             config,
-            last_t_ns: None,
-        })
+            bases: Bases::new(&machine.geometry),
+        }))
     }
 
     /// A monitor for a machine known only by its geometry: [`Monitor::assess_mass`] works
@@ -316,36 +422,95 @@ impl Monitor {
         tyres.validate()?;
         load_cell.validate()?;
         config.validate()?;
-        Ok(Monitor {
+        Ok(Monitor::of(Model {
             geometry,
             tyres,
             load_cell,
             mass: None,
             config,
+            bases: Bases::new(&geometry),
+        }))
+    }
+
+    fn of(model: Model) -> Monitor {
+        Monitor {
+            model,
             last_t_ns: None,
-        })
+            assessment: Assessment::empty(),
+        }
     }
 
     /// The machine's geometry.
     pub fn geometry(&self) -> &Geometry {
-        &self.geometry
+        &self.model.geometry
     }
 
     /// The load cell.
     pub fn load_cell(&self) -> &LoadCell {
-        &self.load_cell
+        &self.model.load_cell
     }
 
     /// The mass model, if any.
     pub fn mass_model(&self) -> Option<&MassModel> {
-        self.mass.as_ref()
+        self.model.mass.as_ref()
     }
 
     /// The configuration.
     pub fn config(&self) -> &MonitorConfig {
-        &self.config
+        &self.model.config
     }
 
+    /// Assesses one sample.
+    pub fn step(&mut self, s: &Sample) -> Result<Assessment, KernelError> {
+        self.step_ref(s).copied()
+    }
+
+    /// [`Monitor::step`] without copying the assessment out: it lives in the monitor until
+    /// the next step.
+    pub fn step_ref(&mut self, s: &Sample) -> Result<&Assessment, KernelError> {
+        if let Some(prev) = self.last_t_ns {
+            if s.t_ns < prev {
+                return Err(KernelError::TimeWentBackwards {
+                    previous_ns: prev,
+                    now_ns: s.t_ns,
+                });
+            }
+        }
+        let model = &self.model;
+        model.check(s)?;
+        let (payload_kg, estimated) = match (s.payload_kg, s.rear_axle_load_n) {
+            (Some(p), _) => (p, false),
+            (None, Some(reading)) => (model.payload_estimate(s, reading)?, true),
+            (None, None) => {
+                return Err(KernelError::NonFinite {
+                    input: Input::Payload,
+                })
+            }
+        };
+        let mass_model = model.mass.as_ref().ok_or(KernelError::NoMassModel)?;
+        let mass = mass_model.state(s.boom_angle_rad, s.boom_extension_m, payload_kg)?;
+        model.assess_into(s, &mass, payload_kg, estimated, &mut self.assessment)?;
+        self.last_t_ns = Some(s.t_ns);
+        Ok(&self.assessment)
+    }
+
+    /// Assesses a sample for a given mass state (a CG override, as `telestab assess --cg`).
+    /// Does not advance the monitor's clock.
+    pub fn assess_mass(
+        &self,
+        s: &Sample,
+        mass: &MassState,
+        payload_kg: f64,
+        payload_estimated: bool,
+    ) -> Result<Assessment, KernelError> {
+        let mut out = Assessment::empty();
+        self.model
+            .assess_into(s, mass, payload_kg, payload_estimated, &mut out)?;
+        Ok(out)
+    }
+}
+
+impl Model {
     fn check(&self, s: &Sample) -> Result<(), KernelError> {
         let c = &self.config;
         check_input(
@@ -494,94 +659,73 @@ impl Monitor {
         Ok(((target - r0) / slope).clamp(0.0, m.max_payload_kg * 1.5))
     }
 
-    /// Assesses one sample.
-    pub fn step(&mut self, s: &Sample) -> Result<Assessment, KernelError> {
-        if let Some(prev) = self.last_t_ns {
-            if s.t_ns < prev {
-                return Err(KernelError::TimeWentBackwards {
-                    previous_ns: prev,
-                    now_ns: s.t_ns,
-                });
-            }
-        }
-        self.check(s)?;
-        let (payload_kg, estimated) = match (s.payload_kg, s.rear_axle_load_n) {
-            (Some(p), _) => (p, false),
-            (None, Some(reading)) => (self.payload_estimate(s, reading)?, true),
-            (None, None) => {
-                return Err(KernelError::NonFinite {
-                    input: Input::Payload,
-                })
-            }
-        };
-        let model = self.mass.as_ref().ok_or(KernelError::NoMassModel)?;
-        let mass = model.state(s.boom_angle_rad, s.boom_extension_m, payload_kg)?;
-        let assessment = self.assess_mass(s, &mass, payload_kg, estimated)?;
-        self.last_t_ns = Some(s.t_ns);
-        Ok(assessment)
-    }
-
-    /// Assesses a sample for a given mass state (a CG override, as `telestab assess --cg`).
-    /// Does not advance the monitor's clock.
-    pub fn assess_mass(
+    /// The body of [`Monitor::assess_mass`], writing into `out` field by field (the
+    /// assessment is large; building it in place keeps it from being copied around).
+    fn assess_into(
         &self,
         s: &Sample,
         mass: &MassState,
         payload_kg: f64,
         payload_estimated: bool,
-    ) -> Result<Assessment, KernelError> {
+        out: &mut Assessment,
+    ) -> Result<(), KernelError> {
         let g = &self.geometry;
         let load = self.load_for(s, mass);
         let (support, mut phase, reactions) = self.support_phase_reactions(s, mass, &load)?;
-        let polygon = match support {
-            Support::FreePivot => g.free_pivot_triangle(),
+        // The support polygon: the prepared base, or the four-wheel polygon without the
+        // tyres that have lifted (order kept, so it stays convex).
+        let mut built = None;
+        let base = match support {
+            Support::FreePivot => &self.bases.free_pivot,
             Support::FourWheel { axle_angle_rad } => {
-                let full = g.four_wheel_polygon(axle_angle_rad);
-                let mut kept = [(ContactId::Pivot, Point3::origin()); MAX_CONTACTS];
-                let mut n = 0;
-                for (id, p) in full.ids().iter().zip(full.points()) {
-                    let idx = WHEELS.iter().position(|w| w == id).unwrap_or(0);
-                    if !reactions.lifted[idx] {
-                        kept[n] = (*id, *p);
-                        n += 1;
+                let cached = self.bases.four_wheel(axle_angle_rad);
+                let any_lifted = reactions.lifted.iter().any(|l| *l);
+                match cached {
+                    Some(base) if !any_lifted => base,
+                    _ => {
+                        let full = g.four_wheel_polygon(axle_angle_rad);
+                        let kept = full.retain(|id| {
+                            WHEELS
+                                .iter()
+                                .position(|w| *w == id)
+                                .is_none_or(|j| !reactions.lifted[j])
+                        });
+                        built.insert(PyramidBase::new(&kept.unwrap_or(full)))
                     }
-                }
-                if n >= 3 {
-                    SupportPolygon::new(&kept[..n]).unwrap_or(full)
-                } else {
-                    full
                 }
             }
         };
         if phase == Phase::AtStop && (reactions.lifted[0] || reactions.lifted[1]) {
             phase = Phase::PhaseII;
         }
-        let pyramid = Pyramid::new(&polygon, &mass.cg_m, &load)?;
+        base.pyramid_into(&mut out.pyramid, &mass.cg_m, &load)?;
+        out.polygon = *base.polygon();
+        let pyramid = &out.pyramid;
+
         let f_norm = load.force_n.norm();
         let nominal = &self.config.nominal;
-        let mut sides = [SideMargin {
-            present: false,
-            plane_angle_rad: f64::INFINITY,
-            force_angle_rad: f64::INFINITY,
-            normalised: f64::INFINITY,
-            ends: (ContactId::Pivot, ContactId::Pivot),
-        }; 4];
         let mut min_norm = f64::INFINITY;
         for side in Side::ALL {
-            if let Some(face) = pyramid.side(side) {
-                let normalised = face.plane_angle_rad * f_norm
-                    / (nominal.margin_rad[side.index()] * nominal.force_n);
-                min_norm = min_norm.min(normalised);
-                sides[side.index()] = SideMargin {
-                    present: true,
-                    plane_angle_rad: face.plane_angle_rad,
-                    force_angle_rad: face.force_angle_rad,
-                    normalised,
-                    ends: face.ends,
-                };
-            }
+            out.sides[side.index()] = match pyramid.side(side) {
+                Some(face) => {
+                    let normalised = face.plane_angle_rad * f_norm
+                        / (nominal.margin_rad[side.index()] * nominal.force_n);
+                    min_norm = min_norm.min(normalised);
+                    SideMargin {
+                        present: true,
+                        plane_angle_rad: face.plane_angle_rad,
+                        force_angle_rad: face.force_angle_rad,
+                        normalised,
+                        ends: face.ends,
+                    }
+                }
+                None => SideMargin::ABSENT,
+            };
         }
         let critical_face = pyramid.critical();
+        out.critical = critical_face.side;
+        out.min_margin_rad = critical_face.plane_angle_rad;
+        out.min_normalised = min_norm;
 
         // Indices. The critical lateral side is the one with the smaller margin.
         let (lat_side, lat) = match (pyramid.side(Side::Left), pyramid.side(Side::Right)) {
@@ -600,7 +744,7 @@ impl Monitor {
             ),
             None => (0.0, 0.0),
         };
-        let indices = Indices {
+        out.indices = Indices {
             ssf: ssf(g.mean_track_m(), mass.cg_m.z),
             ltr: ltr(&reactions),
             lltr: lltr(&reactions),
@@ -609,57 +753,41 @@ impl Monitor {
             critical_roll_rate_rad_s: crit_rate,
         };
 
-        let load_cell = match s.rear_axle_load_n {
-            None => None,
-            Some(reading) => {
-                let cell = &self.load_cell;
-                let predicted = cell.reading_n(reactions.rear_axle_n);
-                let from_cell = cell.reaction_n(reading);
-                let residual = from_cell - reactions.rear_axle_n;
-                let total = reactions.total_n();
-                let b = g.wheelbase_m;
-                let x_cp = if total > 0.0 {
-                    b * (1.0 - from_cell / total)
-                } else {
-                    b
-                };
-                let (xg, zg) = (mass.cg_m.x, mass.cg_m.z);
-                // atan2(b − x_G, z_G) − atan2(x_cp − x_G, z_G) as one atan2.
-                let (u, v) = (b - xg, x_cp - xg);
-                let front_margin = libm::atan2(zg * (u - v), zg * zg + u * v);
-                Some(LoadCellCheck {
-                    measured_n: reading,
-                    predicted_n: predicted,
-                    residual_n: residual,
-                    front_margin_from_load_cell_rad: front_margin,
-                    payload_estimate_kg: if payload_estimated {
-                        Some(payload_kg)
-                    } else {
-                        None
-                    },
-                    mismatch: !payload_estimated
-                        && libm::fabs(residual) > self.config.mismatch_tolerance_n,
-                })
+        out.load_cell = s.rear_axle_load_n.map(|reading| {
+            let cell = &self.load_cell;
+            let predicted = cell.reading_n(reactions.rear_axle_n);
+            let from_cell = cell.reaction_n(reading);
+            let residual = from_cell - reactions.rear_axle_n;
+            let total = reactions.total_n();
+            let b = g.wheelbase_m;
+            let x_cp = if total > 0.0 {
+                b * (1.0 - from_cell / total)
+            } else {
+                b
+            };
+            let (xg, zg) = (mass.cg_m.x, mass.cg_m.z);
+            // atan2(b − x_G, z_G) − atan2(x_cp − x_G, z_G) as one atan2.
+            let (u, v) = (b - xg, x_cp - xg);
+            let front_margin = trig::atan2(zg * (u - v), zg * zg + u * v);
+            LoadCellCheck {
+                measured_n: reading,
+                predicted_n: predicted,
+                residual_n: residual,
+                front_margin_from_load_cell_rad: front_margin,
+                payload_estimate_kg: payload_estimated.then_some(payload_kg),
+                mismatch: !payload_estimated
+                    && libm::fabs(residual) > self.config.mismatch_tolerance_n,
             }
-        };
+        });
 
-        Ok(Assessment {
-            t_ns: s.t_ns,
-            mass: *mass,
-            payload_kg,
-            load,
-            reactions,
-            phase,
-            support,
-            polygon,
-            pyramid,
-            sides,
-            critical: critical_face.side,
-            min_margin_rad: critical_face.plane_angle_rad,
-            min_normalised: min_norm,
-            indices,
-            load_cell,
-        })
+        out.t_ns = s.t_ns;
+        out.mass = *mass;
+        out.payload_kg = payload_kg;
+        out.load = load;
+        out.reactions = reactions;
+        out.phase = phase;
+        out.support = support;
+        Ok(())
     }
 }
 

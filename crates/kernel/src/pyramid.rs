@@ -16,8 +16,9 @@
 use nalgebra::{Point3, Vector3};
 
 use crate::error::KernelError;
-use crate::geometry::{ContactId, Edge, Side, SupportPolygon, MAX_CONTACTS};
+use crate::geometry::{ContactId, Side, SupportPolygon, MAX_CONTACTS};
 use crate::loads::Load;
+use crate::trig;
 
 /// One face of the pyramid.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,10 +35,8 @@ pub struct Face {
     pub force_angle_rad: f64,
     /// Distance from the CG to the edge, m.
     pub lever_m: f64,
-    /// Unit vector along the edge.
+    /// Unit vector along the edge (counter-clockwise direction).
     pub axis: Vector3<f64>,
-    /// A point on the edge.
-    pub axis_point: Point3<f64>,
 }
 
 impl Face {
@@ -49,98 +48,235 @@ impl Face {
         force_angle_rad: 0.0,
         lever_m: 0.0,
         axis: Vector3::new(0.0, 0.0, 0.0),
-        axis_point: Point3::new(0.0, 0.0, 0.0),
     };
 }
 
 /// All faces of one pyramid.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy)]
 pub struct Pyramid {
     faces: [Face; MAX_CONTACTS],
     len: usize,
+    /// Index of the face with the smallest plane angle.
+    critical: usize,
+    /// Per side (`[front, rear, left, right]`) the index of its most critical face, or
+    /// `MAX_CONTACTS` when the polygon has no edge on that side.
+    by_side: [usize; 4],
     /// The support plane `[A, B, C, D]` through the polygon's first three vertices.
     pub support_plane: [f64; 4],
 }
 
-fn face_for_edge(
-    edge: &Edge,
-    centroid: &Point3<f64>,
-    g: &Point3<f64>,
-    load: &Load,
-) -> Result<Face, KernelError> {
-    let f = load.force_n;
-    let f_norm = f.norm();
-    let (p, q) = edge.table_order();
-    let n = (p - g).cross(&(q - g));
-    let n_norm = n.norm();
-    if !(n_norm > 1e-12) {
-        // The CG lies on the edge's line.
-        return Err(KernelError::Singular);
-    }
-    // Orient n towards the interior (the polygon's centroid lies on the inner side).
-    let s = if n.dot(&(centroid - g)) >= 0.0 {
-        1.0
-    } else {
-        -1.0
-    };
-    let plane_angle = libm::asin((s * f.dot(&n) / (f_norm * n_norm)).clamp(-1.0, 1.0));
-
-    let a_hat = (edge.b.1 - edge.a.1).normalize();
-    let perp = |v: Vector3<f64>| v - a_hat * v.dot(&a_hat);
-    let l = perp(edge.a.1 - g);
-    let l_norm = l.norm();
-    let l_hat = l / l_norm;
-    let m_axial = a_hat * load.moment_nm.dot(&a_hat);
-    let f_star = perp(f) + l_hat.cross(&m_axial) / l_norm;
-    let magnitude = libm::atan2(f_star.cross(&l_hat).norm(), f_star.dot(&l_hat));
-    // Interior direction, normal to the edge and to l.
-    let inward = perp(centroid - edge.a.1);
-    let w = inward - l_hat * inward.dot(&l_hat);
-    let sigma = if f_star.dot(&w) >= 0.0 { 1.0 } else { -1.0 };
-    Ok(Face {
-        side: edge.side,
-        ends: (edge.a.0, edge.b.0),
-        plane: [n.x, n.y, n.z, -n.dot(&g.coords)],
-        plane_angle_rad: plane_angle,
-        force_angle_rad: sigma * magnitude,
-        lever_m: l_norm,
-        axis: a_hat,
-        axis_point: edge.a.1,
-    })
+/// What a pyramid's faces need of one polygon edge, independent of the apex.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct EdgeAxis {
+    side: Side,
+    ends: (ContactId, ContactId),
+    /// First end point in [`crate::Edge::table_order`] (the face normal is
+    /// `n = (first − G) × along`).
+    first: Point3<f64>,
+    /// Second minus first end point, table order.
+    along: Vector3<f64>,
+    /// `1/|along|`.
+    inv_len: f64,
+    /// `|along|`.
+    len: f64,
+    /// Unit vector along the edge, counter-clockwise direction.
+    axis: Vector3<f64>,
+    /// +1 when the table order is the counter-clockwise order (`along ∥ axis`), else −1.
+    table_sign: f64,
+    /// `along × (centroid − first)`: `n·(centroid − G) = (first − G)·inward`, so the sign of
+    /// one dot product orients the face normal towards the interior.
+    inward: Vector3<f64>,
 }
 
-impl Pyramid {
-    /// Builds the pyramid of `polygon` with apex at the CG `cg_m` under `load`.
-    pub fn new(
-        polygon: &SupportPolygon,
-        cg_m: &Point3<f64>,
-        load: &Load,
-    ) -> Result<Pyramid, KernelError> {
-        let f = load.force_n;
-        if !(f.iter().all(|v| v.is_finite()) && load.moment_nm.iter().all(|v| v.is_finite())) {
+impl EdgeAxis {
+    const EMPTY: EdgeAxis = EdgeAxis {
+        side: Side::Front,
+        ends: (ContactId::Pivot, ContactId::Pivot),
+        first: Point3::new(0.0, 0.0, 0.0),
+        along: Vector3::new(0.0, 0.0, 0.0),
+        inv_len: 0.0,
+        len: 0.0,
+        axis: Vector3::new(0.0, 0.0, 0.0),
+        table_sign: 1.0,
+        inward: Vector3::new(0.0, 0.0, 0.0),
+    };
+
+    /// The face through the apex `g` under `load` (`inv_f` = 1/|F|).
+    ///
+    /// With `l` the vector from G to the edge line, `â` the axis and `ŵ` the face normal
+    /// oriented into the pyramid, `(l̂, â, ŵ)` are orthonormal and `ŵ = ±l̂ × â`, so in the
+    /// plane normal to the edge the effective force is `F* = (F·l̂)·l̂ + (F·ŵ + c·(M·â)/|l|)·ŵ`
+    /// with `c = (l̂ × â)·ŵ = ±1`, and the force angle is the signed angle from `l̂` to `F*`.
+    /// `|n| = |along|·|l|` gives the lever without a second square root.
+    fn face(&self, g: &Point3<f64>, load: &Load, inv_f: f64) -> Result<Face, KernelError> {
+        let f = &load.force_n;
+        let pg = self.first - g;
+        let n = pg.cross(&self.along);
+        let n_norm = n.norm();
+        if !(n_norm > 1e-12) {
+            // The CG lies on the edge's line.
             return Err(KernelError::Singular);
         }
-        if !(f.norm() > 1e-9) {
+        // Orient n towards the interior (the polygon's centroid lies on the inner side).
+        let s = if pg.dot(&self.inward) >= 0.0 {
+            1.0
+        } else {
+            -1.0
+        };
+        let inv_n = 1.0 / n_norm;
+        let f_w = s * f.dot(&n) * inv_n;
+        let inv_lever = inv_n * self.len;
+        let a = &self.axis;
+        // F·l with l = pg − â(pg·â); F·l̂ = F·l/|l|.
+        let f_l = (f.dot(&pg) - f.dot(a) * pg.dot(a)) * inv_lever;
+        let couple = s * self.table_sign * load.moment_nm.dot(a) * inv_lever;
+        Ok(Face {
+            side: self.side,
+            ends: self.ends,
+            plane: [n.x, n.y, n.z, -n.dot(&self.first.coords)],
+            plane_angle_rad: libm::asin((f_w * inv_f).clamp(-1.0, 1.0)),
+            // `+ 0.0` turns −0 into +0: a force exactly on l counts as stable.
+            force_angle_rad: trig::atan2(f_w + couple + 0.0, f_l),
+            lever_m: n_norm * self.inv_len,
+            axis: *a,
+        })
+    }
+}
+
+/// The base of a stability pyramid: a support polygon with, per edge, everything its face
+/// needs that does not depend on the apex. Build it once per support polygon; each cycle
+/// [`PyramidBase::pyramid`] then only does the apex-dependent work.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PyramidBase {
+    polygon: SupportPolygon,
+    edges: [EdgeAxis; MAX_CONTACTS],
+    support_plane: [f64; 4],
+}
+
+impl PyramidBase {
+    /// The base for `polygon`.
+    pub fn new(polygon: &SupportPolygon) -> PyramidBase {
+        let centroid = polygon.centroid();
+        let mut edges = [EdgeAxis::EMPTY; MAX_CONTACTS];
+        for (i, e) in edges.iter_mut().enumerate().take(polygon.len()) {
+            let edge = polygon.edge(i);
+            let (p, q) = edge.table_order();
+            let along = q - p;
+            let len = along.norm();
+            let inv_len = 1.0 / len;
+            let table_sign = if p == edge.a.1 { 1.0 } else { -1.0 };
+            *e = EdgeAxis {
+                side: edge.side,
+                ends: (edge.a.0, edge.b.0),
+                first: p,
+                along,
+                inv_len,
+                len,
+                axis: along * (table_sign * inv_len),
+                table_sign,
+                inward: along.cross(&(centroid - p)),
+            };
+        }
+        PyramidBase {
+            polygon: *polygon,
+            edges,
+            support_plane: polygon.support_plane(),
+        }
+    }
+
+    /// The polygon.
+    pub fn polygon(&self) -> &SupportPolygon {
+        &self.polygon
+    }
+
+    /// The pyramid with apex at the CG `cg_m` under `load`.
+    pub fn pyramid(&self, cg_m: &Point3<f64>, load: &Load) -> Result<Pyramid, KernelError> {
+        let mut out = Pyramid::EMPTY;
+        self.pyramid_into(&mut out, cg_m, load)?;
+        Ok(out)
+    }
+
+    /// [`PyramidBase::pyramid`] written into `out` (left unspecified on error).
+    pub fn pyramid_into(
+        &self,
+        out: &mut Pyramid,
+        cg_m: &Point3<f64>,
+        load: &Load,
+    ) -> Result<(), KernelError> {
+        let f = load.force_n;
+        if !load.is_finite() {
+            return Err(KernelError::Singular);
+        }
+        let f_norm = f.norm();
+        if !(f_norm > 1e-9) {
             return Err(KernelError::NoDownforce);
         }
         // The apex must lie above the support plane, or the pyramid is inverted (a CG below
         // the plane through the front contacts and an elevated pivot).
-        let sp = polygon.support_plane();
+        let sp = &self.support_plane;
         let up = if sp[2] >= 0.0 { 1.0 } else { -1.0 };
         let height = up * (sp[0] * cg_m.x + sp[1] * cg_m.y + sp[2] * cg_m.z + sp[3]);
         if !(height > 0.0) {
             return Err(KernelError::CgBelowSupport);
         }
-        let centroid = polygon.centroid();
-        let mut faces = [Face::EMPTY; MAX_CONTACTS];
-        for (i, face) in faces.iter_mut().enumerate().take(polygon.len()) {
-            *face = face_for_edge(&polygon.edge(i), &centroid, cg_m, load)?;
+        let inv_f = 1.0 / f_norm;
+        let len = self.polygon.len();
+        out.critical = 0;
+        out.by_side = [MAX_CONTACTS; 4];
+        out.critical = 0;
+        out.by_side = [MAX_CONTACTS; 4];
+        for (i, edge) in self.edges.iter().enumerate().take(len) {
+            let face = edge.face(cg_m, load, inv_f)?;
+            let margin = face.plane_angle_rad;
+            if i == 0 || margin < out.faces[out.critical].plane_angle_rad {
+                out.critical = i;
+            }
+            let best = &mut out.by_side[face.side.index()];
+            if *best == MAX_CONTACTS || margin < out.faces[*best].plane_angle_rad {
+                *best = i;
+            }
+            out.faces[i] = face;
         }
-        Ok(Pyramid {
-            faces,
-            len: polygon.len(),
-            support_plane: polygon.support_plane(),
-        })
+        out.len = len;
+        out.support_plane = self.support_plane;
+        Ok(())
+    }
+}
+
+// By hand: entries past `len` are left over from earlier use and mean nothing.
+impl PartialEq for Pyramid {
+    fn eq(&self, other: &Pyramid) -> bool {
+        self.faces() == other.faces() && self.support_plane == other.support_plane
+    }
+}
+
+impl core::fmt::Debug for Pyramid {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Pyramid")
+            .field("faces", &self.faces())
+            .field("support_plane", &self.support_plane)
+            .finish()
+    }
+}
+
+impl Pyramid {
+    /// No faces: a placeholder to be overwritten.
+    pub const EMPTY: Pyramid = Pyramid {
+        faces: [Face::EMPTY; MAX_CONTACTS],
+        len: 0,
+        critical: 0,
+        by_side: [MAX_CONTACTS; 4],
+        support_plane: [0.0; 4],
+    };
+
+    /// Builds the pyramid of `polygon` with apex at the CG `cg_m` under `load` (see
+    /// [`PyramidBase`] to reuse the polygon's part across cycles).
+    pub fn new(
+        polygon: &SupportPolygon,
+        cg_m: &Point3<f64>,
+        load: &Load,
+    ) -> Result<Pyramid, KernelError> {
+        PyramidBase::new(polygon).pyramid(cg_m, load)
     }
 
     /// The faces, one per polygon edge, in edge order.
@@ -150,24 +286,12 @@ impl Pyramid {
 
     /// The face with the smallest plane-angle margin.
     pub fn critical(&self) -> &Face {
-        let mut best = &self.faces[0];
-        for f in self.faces() {
-            if f.plane_angle_rad < best.plane_angle_rad {
-                best = f;
-            }
-        }
-        best
+        &self.faces[self.critical]
     }
 
     /// The most critical face bounding `side`, if the polygon has one.
     pub fn side(&self, side: Side) -> Option<&Face> {
-        let mut best: Option<&Face> = None;
-        for f in self.faces().iter().filter(|f| f.side == side) {
-            if best.is_none_or(|b| f.plane_angle_rad < b.plane_angle_rad) {
-                best = Some(f);
-            }
-        }
-        best
+        self.faces[..self.len].get(self.by_side[side.index()])
     }
 }
 

@@ -99,14 +99,24 @@ impl Reactions {
     }
 }
 
-/// Solves `Σ Nⱼ = r0, Σ yⱼ·Nⱼ = r1, Σ xⱼ·Nⱼ = r2` for three supports at `(xⱼ, yⱼ)`.
+/// Solves `Σ Nⱼ = r0, Σ yⱼ·Nⱼ = r1, Σ xⱼ·Nⱼ = r2` for three supports at `(xⱼ, yⱼ)`
+/// (Cramer's rule: the matrix's first row is all ones).
 fn solve3(xy: [(f64, f64); 3], r: Vector3<f64>) -> Result<Vector3<f64>, KernelError> {
-    let a = Matrix3::new(
-        1.0, 1.0, 1.0, xy[0].1, xy[1].1, xy[2].1, xy[0].0, xy[1].0, xy[2].0,
+    let [(x1, y1), (x2, y2), (x3, y3)] = xy;
+    let c1 = y2 * x3 - y3 * x2;
+    let c2 = y3 * x1 - y1 * x3;
+    let c3 = y1 * x2 - y2 * x1;
+    let det = c1 + c2 + c3;
+    if det == 0.0 {
+        return Err(KernelError::Singular);
+    }
+    let inv = 1.0 / det;
+    let n = Vector3::new(
+        (c1 * r.x + (x2 - x3) * r.y + (y3 - y2) * r.z) * inv,
+        (c2 * r.x + (x3 - x1) * r.y + (y1 - y3) * r.z) * inv,
+        (c3 * r.x + (x1 - x2) * r.y + (y2 - y1) * r.z) * inv,
     );
-    let inv = a.try_inverse().ok_or(KernelError::Singular)?;
-    let n = inv * r;
-    if n.iter().all(|v| v.is_finite()) {
+    if n.x.is_finite() && n.y.is_finite() && n.z.is_finite() {
         Ok(n)
     } else {
         Err(KernelError::Singular)
@@ -288,8 +298,7 @@ pub fn reactions(
     support: Support,
     model: ReactionModel,
 ) -> Result<Reactions, KernelError> {
-    if !(load.force_n.iter().all(|v| v.is_finite()) && load.moment_nm.iter().all(|v| v.is_finite()))
-    {
+    if !load.is_finite() {
         return Err(KernelError::Singular);
     }
     match (support, model) {

@@ -1,0 +1,207 @@
+//! Trigonometry for the per-cycle path: `atan2`, and `sin`/`cos` of angles within ±π/2, as
+//! short polynomials.
+//!
+//! libm's versions are correct to an ulp everywhere, and spend most of their time on range
+//! reduction and special cases a cycle never meets (a `Monitor::step` calls about eight of
+//! them). These are within two units in the last place of libm on their domain (tests below) and hand everything
+//! else — zeros on both axes, infinities, NaN, angles past ±π/2 — to libm, so every input
+//! still gets libm's answer to within rounding.
+//!
+//! The coefficients are Chebyshev fits (mpmath `chebyfit`, 50 digits) in `z = x²`:
+//! `atan(u) = u·P(u²)` on `|u| ≤ tan(π/8)`, `sin(x) = x·S(x²)` and `cos(x) = C(x²)` on
+//! `|x| ≤ π/2`; the fit errors (3e-17, 2e-19, 6e-21) are below f64 rounding.
+
+use core::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+
+/// tan(π/8) = √2 − 1: above it, `atan(t) = π/4 + atan((t − 1)/(t + 1))`.
+const TAN_FRAC_PI_8: f64 = 0.414_213_562_373_095_03;
+
+const ATAN: [f64; 11] = [
+    1.0,
+    -0.333_333_333_333_284_4,
+    0.199_999_999_988_551_1,
+    -0.142_857_141_809_764_67,
+    0.111_111_061_804_559_46,
+    -0.090_907_730_748_084_14,
+    0.076_899_534_963_068_57,
+    -0.066_402_339_304_294_08,
+    0.056_883_492_268_090_106,
+    -0.043_480_522_157_164_62,
+    0.021_135_373_157_693_246,
+];
+
+const SIN: [f64; 9] = [
+    1.0,
+    -0.166_666_666_666_666_66,
+    0.008_333_333_333_333_186,
+    -0.000_198_412_698_412_086_76,
+    2.755_731_921_122_960_6e-6,
+    -2.505_210_689_056_952e-8,
+    1.605_894_087_848_656e-10,
+    -7.643_026_557_971_632e-13,
+    2.721_574_942_298_344_3e-15,
+];
+
+const COS: [f64; 10] = [
+    1.0,
+    -0.5,
+    0.041_666_666_666_666_66,
+    -0.001_388_888_888_888_853,
+    2.480_158_730_149_264e-5,
+    -2.755_731_920_965_447e-7,
+    2.087_675_566_657_890_4e-9,
+    -1.147_067_016_532_327_1e-11,
+    4.776_872_249_144_807_3e-14,
+    -1.511_982_783_421_799_5e-16,
+];
+
+/// `Σ c[i]·zⁱ`, as two Horner chains in z² (even and odd terms) that run in parallel.
+#[inline(always)]
+fn poly<const N: usize>(z: f64, c: &[f64; N]) -> f64 {
+    let z2 = z * z;
+    let horner = |mut terms: core::iter::Rev<core::iter::StepBy<core::slice::Iter<'_, f64>>>| {
+        let top = terms.next().copied().unwrap_or(0.0);
+        terms.fold(top, |acc, ci| acc * z2 + ci)
+    };
+    let even = horner(c.iter().step_by(2).rev());
+    let odd = horner(c[1..].iter().step_by(2).rev());
+    even + z * odd
+}
+
+/// Four-quadrant arctangent of `y/x`, rad, in `[−π, π]`, with libm's signs of zero.
+#[inline]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay > ax;
+    let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
+    // Both zero, an infinity, or x NaN.
+    if !(den > 0.0 && den < f64::INFINITY) {
+        return libm::atan2(y, x);
+    }
+    let t = num / den;
+    let reduce = t > TAN_FRAC_PI_8;
+    let u = if reduce { (t - 1.0) / (t + 1.0) } else { t };
+    let mut r = u * poly(u * u, &ATAN);
+    if reduce {
+        r += FRAC_PI_4;
+    }
+    if swap {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    r.copysign(y)
+}
+
+/// `(sin x, cos x)`.
+#[inline]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    if !(x.abs() <= FRAC_PI_2) {
+        return libm::sincos(x);
+    }
+    let z = x * x;
+    (x * poly(z, &SIN), poly(z, &COS))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic spread of values (xorshift), no rand dependency.
+    fn spread(seed: u64, n: usize, lo: f64, hi: f64) -> impl Iterator<Item = f64> {
+        let mut x: u64 = seed;
+        (0..n).map(move |_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            lo + (hi - lo) * ((x >> 11) as f64 / (1u64 << 53) as f64)
+        })
+    }
+
+    #[test]
+    fn atan2_matches_libm_in_every_octant() {
+        let mut worst: f64 = 0.0;
+        let ys = spread(0x2545_F491_4F6C_DD1D, 200_000, -3.0, 3.0).collect::<Vec<_>>();
+        for (k, x) in spread(0x9E37_79B9_7F4A_7C15, 200_000, -3.0, 3.0).enumerate() {
+            let y = ys[k];
+            let b = libm::atan2(y, x);
+            worst = worst.max((atan2(y, x) - b).abs() / b.abs().max(1.0));
+        }
+        // Two units in the last place.
+        assert!(worst <= 4.5e-16, "max relative error {worst:e}");
+        // Around the reduction points, the octant boundaries and large ratios.
+        for t in [
+            0.0,
+            1e-300,
+            1e-8,
+            TAN_FRAC_PI_8,
+            0.414_213_562_373_095,
+            0.414_213_562_373_096,
+            1.0 - 1e-16,
+            1.0,
+            1.0 + 1e-15,
+            2.414_213_562_373_095,
+            1e8,
+            1e300,
+        ] {
+            for (y, x) in [(t, 1.0), (1.0, t), (-t, 1.0), (t, -1.0), (-1.0, -t)] {
+                let (a, b) = (atan2(y, x), libm::atan2(y, x));
+                assert!(
+                    (a - b).abs() <= 4.5e-16 * b.abs().max(1.0),
+                    "atan2({y}, {x}): {a} vs {b}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn atan2_special_values_are_libms() {
+        let inf = f64::INFINITY;
+        let cases = [
+            (0.0, 0.0),
+            (-0.0, 0.0),
+            (0.0, -0.0),
+            (-0.0, -0.0),
+            (0.0, 2.0),
+            (-0.0, 2.0),
+            (0.0, -2.0),
+            (-0.0, -2.0),
+            (3.0, 0.0),
+            (3.0, -0.0),
+            (-3.0, -0.0),
+            (inf, inf),
+            (-inf, inf),
+            (inf, -inf),
+            (1.0, inf),
+            (1.0, -inf),
+            (inf, 1.0),
+        ];
+        for (y, x) in cases {
+            let (a, b) = (atan2(y, x), libm::atan2(y, x));
+            assert_eq!(a.to_bits(), b.to_bits(), "atan2({y}, {x}): {a} vs {b}");
+        }
+        assert!(atan2(f64::NAN, 1.0).is_nan());
+        assert!(atan2(1.0, f64::NAN).is_nan());
+        assert!(atan2(f64::NAN, f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn sin_cos_match_libm_and_fall_back_outside_half_pi() {
+        let mut worst: f64 = 0.0;
+        for x in spread(7, 200_000, -FRAC_PI_2, FRAC_PI_2).chain([0.0, -0.0, FRAC_PI_2, -FRAC_PI_2])
+        {
+            let (s, c) = sin_cos(x);
+            let (ls, lc) = libm::sincos(x);
+            worst = worst.max((s - ls).abs()).max((c - lc).abs());
+        }
+        assert!(worst <= 4.5e-16, "max error {worst:e}");
+        assert_eq!(sin_cos(-0.0).0.to_bits(), (-0.0f64).to_bits());
+        for x in [1.6, -2.0, 3.0, 100.0, -1e6] {
+            assert_eq!(sin_cos(x), libm::sincos(x));
+        }
+        let (s, c) = sin_cos(f64::NAN);
+        assert!(s.is_nan() && c.is_nan());
+        assert!(sin_cos(f64::INFINITY).0.is_nan());
+    }
+}

@@ -8,16 +8,26 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use common::*;
 
+/// Counts the allocations of this thread only: the test harness's own threads allocate
+/// whenever they like.
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // `try_with`: the slot is gone while the thread is being torn down.
+        let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -30,6 +40,13 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn a_pipeline_cycle_does_not_allocate() {
+    // The counter sees this thread's allocations.
+    let probe = allocations();
+    std::hint::black_box(vec![0u8; 16]);
+    assert!(
+        allocations() > probe,
+        "the counting allocator is not counting"
+    );
     let mut pipe = pipeline();
     let mut bus = bus(lateral_ramp(0.5));
     // Pre-generate the frames: the generator allocates, the pipeline must not.
@@ -54,9 +71,9 @@ fn a_pipeline_cycle_does_not_allocate() {
     };
     // Warm up past the self-test and the first level changes.
     run(&mut pipe, 0, 200);
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let (assessed, events) = run(&mut pipe, 200, 2000);
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    let after = allocations();
     assert_eq!(
         after - before,
         0,

@@ -219,22 +219,26 @@ impl MassModel {
         let moving = at(b.moving_cg_along_m + extension_m, b.moving_cg_normal_m);
         let payload = at(b.tip_along_m + extension_m, b.tip_normal_m) + b.load_centre_from_tip_m;
         let parts = [
-            (self.chassis_mass_kg, self.chassis_cg_m),
             (b.base_mass_kg, base),
             (b.moving_mass_kg, moving),
             (payload_kg, payload),
         ];
-        let mass: f64 = parts.iter().map(|p| p.0).sum();
-        let mut moment = Vector3::zeros();
+        // Sums about the machine origin, then moved to the CG (parallel-axis theorem): the
+        // products do not wait for the CG.
+        let c = &self.chassis_cg_m;
+        let mc = self.chassis_mass_kg;
+        let mut mass = mc;
+        let mut moment = c.coords * mc;
+        let mut inertia =
+            Matrix3::identity() * (mc * self.chassis_gyration_m * self.chassis_gyration_m);
+        add_point_inertia(&mut inertia, mc, &c.coords);
         for (m, p) in &parts {
+            mass += m;
             moment += p.coords * *m;
+            add_point_inertia(&mut inertia, *m, &p.coords);
         }
         let cg = Point3::from(moment / mass);
-        let mut inertia = Matrix3::identity()
-            * (self.chassis_mass_kg * self.chassis_gyration_m * self.chassis_gyration_m);
-        for (m, p) in &parts {
-            add_point_inertia(&mut inertia, *m, &(p - cg));
-        }
+        add_point_inertia(&mut inertia, -mass, &cg.coords);
         Ok(MassState {
             mass_kg: mass,
             cg_m: cg,

@@ -36,4 +36,7 @@ pub use rear_axle::{
     compensate, delta_at_stop, table5_paper_convention, AxleMode, Compensation, Phase, Table5Row,
 };
 pub use tilt::{phase_ii_reactions, tilt_limit, Lifting, TiltLimit};
-pub use transfer::{reactions, reactions_on_ground, ReactionModel, Reactions, Support, WHEELS};
+pub use transfer::{
+    four_wheel_reactions, reactions, reactions_on_ground, ReactionModel, Reactions, Support,
+    TyreGround, WHEELS,
+};

@@ -23,7 +23,9 @@ use crate::loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
 use crate::machine::{LoadCell, Machine, Tyres};
 use crate::pyramid::{Pyramid, PyramidBase};
 use crate::rear_axle::{AxleMode, Phase};
-use crate::transfer::{reactions, ReactionModel, Reactions, Support, WHEELS};
+use crate::transfer::{
+    four_wheel_reactions, reactions, ReactionModel, Reactions, Support, TyreGround, WHEELS,
+};
 use crate::trig;
 use crate::Input;
 
@@ -335,39 +337,38 @@ impl Assessment {
     }
 }
 
-/// The pyramid bases of the supports a monitor meets every cycle, built once: the free-pivot
-/// triangle and the four-wheel polygon with the axle centred and at either stop.
+/// What a monitor prepares once for the supports it meets every cycle: the free-pivot
+/// triangle's pyramid base, and for the four-wheel support with the axle centred and at
+/// either stop the pyramid base and the ground under the tyres.
 #[derive(Clone, Copy, Debug)]
 struct Bases {
     free_pivot: PyramidBase,
-    centred: PyramidBase,
-    /// Axle at `+stop`, then at `−stop`.
-    at_stop: [PyramidBase; 2],
+    /// Axle centred, at `+stop`, at `−stop`.
+    four_wheel: [PyramidBase; 3],
+    ground: [TyreGround; 3],
     stop_rad: f64,
 }
 
 impl Bases {
     fn new(g: &Geometry) -> Bases {
         let stop = g.axle_stop_rad;
+        let angles = [0.0, stop, -stop];
         Bases {
             free_pivot: PyramidBase::new(&g.free_pivot_triangle()),
-            centred: PyramidBase::new(&g.four_wheel_polygon(0.0)),
-            at_stop: [
-                PyramidBase::new(&g.four_wheel_polygon(stop)),
-                PyramidBase::new(&g.four_wheel_polygon(-stop)),
-            ],
+            four_wheel: angles.map(|a| PyramidBase::new(&g.four_wheel_polygon(a))),
+            ground: angles.map(|a| TyreGround::new(g, a)),
             stop_rad: stop,
         }
     }
 
-    /// The four-wheel base for an axle angle, when it is one of the prepared ones.
-    fn four_wheel(&self, axle_angle_rad: f64) -> Option<&PyramidBase> {
+    /// Which of the prepared four-wheel supports an axle angle is, if any.
+    fn prepared(&self, axle_angle_rad: f64) -> Option<usize> {
         if axle_angle_rad == 0.0 {
-            Some(&self.centred)
+            Some(0)
         } else if axle_angle_rad == self.stop_rad {
-            Some(&self.at_stop[0])
+            Some(1)
         } else if axle_angle_rad == -self.stop_rad {
-            Some(&self.at_stop[1])
+            Some(2)
         } else {
             None
         }
@@ -582,6 +583,14 @@ impl Model {
         load: &Load,
         support: Support,
     ) -> Result<Reactions, KernelError> {
+        if let (ReactionModel::Platform, Support::FourWheel { axle_angle_rad }) =
+            (self.config.model, support)
+        {
+            if let Some(k) = self.bases.prepared(axle_angle_rad) {
+                let ground = &self.bases.ground[k];
+                return four_wheel_reactions(ground, &self.tyres, &mass.cg_m, load);
+            }
+        }
         let global_from_machine = match self.config.model {
             ReactionModel::Paper => s.attitude.global_from_machine(),
             ReactionModel::Platform => Rotation3::identity(),
@@ -678,7 +687,10 @@ impl Model {
         let base = match support {
             Support::FreePivot => &self.bases.free_pivot,
             Support::FourWheel { axle_angle_rad } => {
-                let cached = self.bases.four_wheel(axle_angle_rad);
+                let cached = self
+                    .bases
+                    .prepared(axle_angle_rad)
+                    .map(|k| &self.bases.four_wheel[k]);
                 let any_lifted = reactions.lifted.iter().any(|l| *l);
                 match cached {
                     Some(base) if !any_lifted => base,

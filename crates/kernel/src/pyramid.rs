@@ -108,7 +108,11 @@ impl EdgeAxis {
     /// plane normal to the edge the effective force is `F* = (F·l̂)·l̂ + (F·ŵ + c·(M·â)/|l|)·ŵ`
     /// with `c = (l̂ × â)·ŵ = ±1`, and the force angle is the signed angle from `l̂` to `F*`.
     /// `|n| = |along|·|l|` gives the lever without a second square root.
-    fn face(&self, g: &Point3<f64>, load: &Load, inv_f: f64) -> Result<Face, KernelError> {
+    ///
+    /// The two angles are left at zero; what they are computed from is returned with the
+    /// face: `plane_angle = asin(sin_plane)`, `force_angle = atan2(y, x)` (see
+    /// [`PyramidBase::pyramid_into`]).
+    fn face(&self, g: &Point3<f64>, load: &Load, inv_f: f64) -> Result<FaceGeometry, KernelError> {
         let f = &load.force_n;
         let pg = self.first - g;
         let n = pg.cross(&self.along);
@@ -123,24 +127,36 @@ impl EdgeAxis {
         } else {
             -1.0
         };
-        let inv_n = 1.0 / n_norm;
-        let f_w = s * f.dot(&n) * inv_n;
-        let inv_lever = inv_n * self.len;
+        // F·ŵ·|n|, and F·l with l = pg − â(pg·â), F·l̂ = F·l/|l| = F·l·|along|/|n|.
+        let f_w_n = s * f.dot(&n);
         let a = &self.axis;
-        // F·l with l = pg − â(pg·â); F·l̂ = F·l/|l|.
-        let f_l = (f.dot(&pg) - f.dot(a) * pg.dot(a)) * inv_lever;
-        let couple = s * self.table_sign * load.moment_nm.dot(a) * inv_lever;
-        Ok(Face {
-            side: self.side,
-            ends: self.ends,
-            plane: [n.x, n.y, n.z, -n.dot(&self.first.coords)],
-            plane_angle_rad: libm::asin((f_w * inv_f).clamp(-1.0, 1.0)),
-            // `+ 0.0` turns −0 into +0: a force exactly on l counts as stable.
-            force_angle_rad: trig::atan2(f_w + couple + 0.0, f_l),
-            lever_m: n_norm * self.inv_len,
-            axis: *a,
+        let f_l_n = (f.dot(&pg) - f.dot(a) * pg.dot(a)) * self.len;
+        let couple_n = s * self.table_sign * load.moment_nm.dot(a) * self.len;
+        Ok(FaceGeometry {
+            face: Face {
+                side: self.side,
+                ends: self.ends,
+                plane: [n.x, n.y, n.z, -n.dot(&self.first.coords)],
+                plane_angle_rad: 0.0,
+                force_angle_rad: 0.0,
+                lever_m: n_norm * self.inv_len,
+                axis: *a,
+            },
+            sin_plane: f_w_n / n_norm * inv_f,
+            // Both force-angle components carry the factor 1/|n|, which atan2 does not
+            // need. `+ 0.0` turns −0 into +0: a force exactly on l counts as stable.
+            y: f_w_n + couple_n + 0.0,
+            x: f_l_n,
         })
     }
+}
+
+/// A face before its angles, and their arguments.
+struct FaceGeometry {
+    face: Face,
+    sin_plane: f64,
+    y: f64,
+    x: f64,
 }
 
 /// The base of a stability pyramid: a support polygon with, per edge, everything its face
@@ -223,19 +239,29 @@ impl PyramidBase {
         let len = self.polygon.len();
         out.critical = 0;
         out.by_side = [MAX_CONTACTS; 4];
+        // Geometry of every face first, then the angles: the faces' transcendental
+        // functions are independent of each other and overlap in the processor.
+        let mut args = [(0.0, 0.0, 0.0); MAX_CONTACTS];
+        for (i, edge) in self.edges.iter().enumerate().take(len) {
+            let fg = edge.face(cg_m, load, inv_f)?;
+            out.faces[i] = fg.face;
+            args[i] = (fg.sin_plane, fg.y, fg.x);
+        }
+        for (face, (sin_plane, y, x)) in out.faces.iter_mut().zip(args).take(len) {
+            face.plane_angle_rad = libm::asin(sin_plane.clamp(-1.0, 1.0));
+            face.force_angle_rad = trig::atan2(y, x);
+        }
         out.critical = 0;
         out.by_side = [MAX_CONTACTS; 4];
-        for (i, edge) in self.edges.iter().enumerate().take(len) {
-            let face = edge.face(cg_m, load, inv_f)?;
+        for (i, face) in out.faces.iter().enumerate().take(len) {
             let margin = face.plane_angle_rad;
-            if i == 0 || margin < out.faces[out.critical].plane_angle_rad {
+            if margin < out.faces[out.critical].plane_angle_rad {
                 out.critical = i;
             }
             let best = &mut out.by_side[face.side.index()];
             if *best == MAX_CONTACTS || margin < out.faces[*best].plane_angle_rad {
                 *best = i;
             }
-            out.faces[i] = face;
         }
         out.len = len;
         out.support_plane = self.support_plane;

@@ -236,6 +236,39 @@ mod tests {
         assert!(lim.tilt_rad.to_degrees() > 27.69);
     }
 
+    /// On a flat platform (no gaps) the locked machine's reactions do not depend on the tyre
+    /// stiffness, so neither may its tip tilt: the active set must not be thrown by rounding
+    /// at the front tyre's lift-off.
+    #[test]
+    fn locked_tip_tilt_does_not_depend_on_tyre_stiffness() {
+        let g = Geometry::reference();
+        let heading = 90f64.to_radians() + (0.628f64 / 1.75).atan();
+        let tip = |k: f64| {
+            let t = Tyres {
+                vertical_stiffness_n_per_m: k,
+                ..Tyres::default()
+            };
+            let lim = tilt_limit(
+                &g,
+                &t,
+                &ep1(),
+                heading,
+                AxleMode::Locked,
+                ReactionModel::Platform,
+            )
+            .unwrap()
+            .unwrap();
+            (lim.tilt_rad, lim.tip_tilt_rad.unwrap())
+        };
+        let (lift, tip_ref) = tip(5.0e5);
+        assert!(tip_ref > lift + 0.1, "tips {tip_ref} at lift-off {lift}");
+        for k in [1.1e4, 3.3e5, 7.7e6, 9.9e7] {
+            let (l, t) = tip(k);
+            assert_abs_diff_eq!(l, lift, epsilon = 1e-6);
+            assert_abs_diff_eq!(t, tip_ref, epsilon = 1e-6);
+        }
+    }
+
     #[test]
     fn stops_tip_between_v1_and_v2_as_in_test_4() {
         let g = Geometry::reference();

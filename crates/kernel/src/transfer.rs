@@ -151,6 +151,9 @@ fn four_tyres(
     for (rank, j) in order.iter().enumerate() {
         active[*j] = rank < 3 || gaps[*j] <= 1e-9;
     }
+    // Tolerances relative to the normal load, far above rounding: a tyre exactly at lift-off
+    // must not be dropped and re-added on rounding noise alone.
+    let tol_n = 1e-9 * libm::fabs(rhs.x).max(1.0);
     for _ in 0..16 {
         let count = active.iter().filter(|a| **a).count();
         if count < 3 {
@@ -176,7 +179,7 @@ fn four_tyres(
         // Remove the most negative active tyre, else add the deepest penetrating one.
         let mut worst: Option<(usize, f64)> = None;
         for j in 0..4 {
-            if active[j] && n[j] < -1e-9 && worst.is_none_or(|w| n[j] < w.1) {
+            if active[j] && n[j] < -tol_n && worst.is_none_or(|w| n[j] < w.1) {
                 worst = Some((j, n[j]));
             }
         }
@@ -186,13 +189,22 @@ fn four_tyres(
         }
         let mut deepest: Option<(usize, f64)> = None;
         for j in 0..4 {
-            if !active[j] && deflection[j] > 1e-12 && deepest.is_none_or(|d| deflection[j] > d.1) {
+            if !active[j]
+                && k * deflection[j] > tol_n
+                && deepest.is_none_or(|d| deflection[j] > d.1)
+            {
                 deepest = Some((j, deflection[j]));
             }
         }
         match deepest {
             Some((j, _)) => active[j] = true,
-            None => return Ok((n, true)),
+            None => {
+                // Admissible: what is left negative is zero within the tolerance.
+                for v in n.iter_mut() {
+                    *v = v.max(0.0);
+                }
+                return Ok((n, true));
+            }
         }
     }
     // No admissible contact set: the machine tips. Report the rigid three-tyre solution that
@@ -285,6 +297,78 @@ fn ground_frame(pts: &[Point3<f64>; 4]) -> (Rotation3<f64>, Point3<f64>) {
     (machine_from_ground.inverse(), origin)
 }
 
+/// The ground under the four tyres for one axle angle, in the frame the compliance model
+/// works in ([`ground_frame`]): everything of [`ReactionModel::Platform`]'s four-wheel
+/// reactions that does not depend on the load. Prepare it once per support.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TyreGround {
+    ground_from_machine: Rotation3<f64>,
+    /// The ground frame's origin, machine frame.
+    origin: Point3<f64>,
+    /// Tyre contacts in the ground frame, [`WHEELS`] order: `(x, y)` and the gap above the
+    /// ground (≥ 0).
+    coords: [(f64, f64); 4],
+    gaps: [f64; 4],
+    /// Machine-frame y of the rear-right and rear-left contacts.
+    rear_y: (f64, f64),
+}
+
+impl TyreGround {
+    /// The ground for the axle at `axle_angle_rad` relative to the chassis.
+    pub fn new(geometry: &Geometry, axle_angle_rad: f64) -> TyreGround {
+        let (rr, rl) = geometry.rear_contacts_rotated(axle_angle_rad);
+        let pts = [geometry.fr(), geometry.fl(), rr, rl];
+        let (ground_from_machine, origin) = ground_frame(&pts);
+        let mut coords = [(0.0, 0.0); 4];
+        let mut gaps = [0.0; 4];
+        for j in 0..4 {
+            let p = ground_from_machine * (pts[j] - origin);
+            coords[j] = (p.x, p.y);
+            gaps[j] = p.z.max(0.0);
+        }
+        TyreGround {
+            ground_from_machine,
+            origin,
+            coords,
+            gaps,
+            rear_y: (rr.y, rl.y),
+        }
+    }
+}
+
+/// [`ReactionModel::Platform`] reactions on four tyres (axle locked or at its stop) for a load
+/// at `cg_m` (machine frame).
+pub fn four_wheel_reactions(
+    ground: &TyreGround,
+    tyres: &Tyres,
+    cg_m: &Point3<f64>,
+    load: &Load,
+) -> Result<Reactions, KernelError> {
+    if !load.is_finite() {
+        return Err(KernelError::Singular);
+    }
+    let r = &ground.ground_from_machine;
+    let g = Point3::from(r * (cg_m - ground.origin));
+    let load_g = Load {
+        force_n: r * load.force_n,
+        moment_nm: r * load.moment_nm,
+    };
+    if !(load_g.force_n.z < -1e-9 * load_g.force_n.norm().max(1.0)) {
+        return Err(KernelError::NoDownforce);
+    }
+    let (n, eq) = four_tyres(
+        ground.coords,
+        ground.gaps,
+        tyres.vertical_stiffness_n_per_m,
+        platform_rhs(&g, &load_g),
+    )?;
+    Ok(finish(
+        n,
+        rear_resultant_y(&n, ground.rear_y.0, ground.rear_y.1),
+        eq,
+    ))
+}
+
 /// Normal reactions of the machine for a load at `cg_m` (machine frame).
 ///
 /// `global_from_machine` is only used by [`ReactionModel::Paper`] (its reactions are
@@ -340,34 +424,12 @@ pub fn reactions(
             let y_res = geometry.rr().y + t * (geometry.rl().y - geometry.rr().y);
             Ok(finish([n[0], n[1], n[2] - rl, rl], y_res, true))
         }
-        (Support::FourWheel { axle_angle_rad }, ReactionModel::Platform) => {
-            let (rr, rl) = geometry.rear_contacts_rotated(axle_angle_rad);
-            let pts = [geometry.fr(), geometry.fl(), rr, rl];
-            let (ground_from_machine, origin) = ground_frame(&pts);
-            let to_ground = |p: &Point3<f64>| Point3::from(ground_from_machine * (p - origin));
-            let g = to_ground(cg_m);
-            let load_g = Load {
-                force_n: ground_from_machine * load.force_n,
-                moment_nm: ground_from_machine * load.moment_nm,
-            };
-            if !(load_g.force_n.z < -1e-9 * load_g.force_n.norm().max(1.0)) {
-                return Err(KernelError::NoDownforce);
-            }
-            let mut coords = [(0.0, 0.0); 4];
-            let mut gaps = [0.0; 4];
-            for j in 0..4 {
-                let p = to_ground(&pts[j]);
-                coords[j] = (p.x, p.y);
-                gaps[j] = p.z.max(0.0);
-            }
-            let (n, eq) = four_tyres(
-                coords,
-                gaps,
-                tyres.vertical_stiffness_n_per_m,
-                platform_rhs(&g, &load_g),
-            )?;
-            Ok(finish(n, rear_resultant_y(&n, rr.y, rl.y), eq))
-        }
+        (Support::FourWheel { axle_angle_rad }, ReactionModel::Platform) => four_wheel_reactions(
+            &TyreGround::new(geometry, axle_angle_rad),
+            tyres,
+            cg_m,
+            load,
+        ),
         (Support::FourWheel { axle_angle_rad }, ReactionModel::Paper) => {
             let r = global_from_machine;
             let g = r * cg_m;

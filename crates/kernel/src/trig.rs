@@ -78,9 +78,14 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     if !(den > 0.0 && den < f64::INFINITY) {
         return libm::atan2(y, x);
     }
-    let t = num / den;
-    let reduce = t > TAN_FRAC_PI_8;
-    let u = if reduce { (t - 1.0) / (t + 1.0) } else { t };
+    // t = num/den; above tan(π/8) use (t − 1)/(t + 1) = (num − den)/(num + den): one
+    // division either way.
+    let reduce = num > TAN_FRAC_PI_8 * den;
+    let u = if reduce {
+        (num - den) / (num + den)
+    } else {
+        num / den
+    };
     let mut r = u * poly(u * u, &ATAN);
     if reduce {
         r += FRAC_PI_4;

@@ -5,7 +5,7 @@
 #![allow(unsafe_code)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use nalgebra::{Point3, Vector3};
 use telestab_kernel::{
@@ -13,12 +13,22 @@ use telestab_kernel::{
     ReactionModel, Sample, Tyres,
 };
 
+/// Counts the allocations of this thread only: the test harness's own threads allocate
+/// whenever they like.
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // `try_with`: the slot is gone while the thread is being torn down.
+        let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -66,6 +76,13 @@ fn machine() -> Machine {
 
 #[test]
 fn monitor_step_does_not_allocate() {
+    // The counter sees this thread's allocations.
+    let probe = allocations();
+    std::hint::black_box(vec![0u8; 16]);
+    assert!(
+        allocations() > probe,
+        "the counting allocator is not counting"
+    );
     let m = machine();
     for axle in [AxleMode::Free, AxleMode::Locked, AxleMode::Stops] {
         let mut mon = Monitor::new(
@@ -73,7 +90,7 @@ fn monitor_step_does_not_allocate() {
             MonitorConfig::for_machine(&m, axle, ReactionModel::Platform).unwrap(),
         )
         .unwrap();
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = allocations();
         let mut ok = 0;
         for k in 0..2000u64 {
             let t = k as f64 * 0.001;
@@ -100,7 +117,7 @@ fn monitor_step_does_not_allocate() {
                 ok += 1;
             }
         }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = allocations();
         assert_eq!(
             after - before,
             0,

@@ -196,6 +196,25 @@ impl MassModel {
         extension_m: f64,
         payload_kg: f64,
     ) -> Result<MassState, KernelError> {
+        let mut out = MassState {
+            mass_kg: 0.0,
+            cg_m: Point3::origin(),
+            inertia_kgm2: Matrix3::zeros(),
+            payload_cg_m: Point3::origin(),
+            moving_cg_m: Point3::origin(),
+        };
+        self.state_into(boom_angle_rad, extension_m, payload_kg, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`MassModel::state`] written into `out` (left unspecified on error).
+    pub fn state_into(
+        &self,
+        boom_angle_rad: f64,
+        extension_m: f64,
+        payload_kg: f64,
+        out: &mut MassState,
+    ) -> Result<(), KernelError> {
         let b = &self.boom;
         // Small tolerances: sensors report slightly past their end stops.
         let tol_angle = 2f64.to_radians();
@@ -239,13 +258,14 @@ impl MassModel {
         }
         let cg = Point3::from(moment / mass);
         add_point_inertia(&mut inertia, -mass, &cg.coords);
-        Ok(MassState {
+        *out = MassState {
             mass_kg: mass,
             cg_m: cg,
             inertia_kgm2: inertia,
             payload_cg_m: payload,
             moving_cg_m: moving,
-        })
+        };
+        Ok(())
     }
 }
 

@@ -382,6 +382,8 @@ pub struct Monitor {
     model: Model,
     last_t_ns: Option<u64>,
     assessment: Assessment,
+    /// The prepared base `assessment.polygon` holds (see [`Model::assess_into`]).
+    polygon_from: Option<usize>,
 }
 
 /// Everything a monitor knows of its machine, fixed once built.
@@ -438,6 +440,7 @@ impl Monitor {
             model,
             last_t_ns: None,
             assessment: Assessment::empty(),
+            polygon_from: None,
         }
     }
 
@@ -489,8 +492,14 @@ impl Monitor {
             }
         };
         let mass_model = model.mass.as_ref().ok_or(KernelError::NoMassModel)?;
-        let mass = mass_model.state(s.boom_angle_rad, s.boom_extension_m, payload_kg)?;
-        model.assess_into(s, &mass, payload_kg, estimated, &mut self.assessment)?;
+        let out = &mut self.assessment;
+        mass_model.state_into(
+            s.boom_angle_rad,
+            s.boom_extension_m,
+            payload_kg,
+            &mut out.mass,
+        )?;
+        model.assess_into(s, payload_kg, estimated, &mut self.polygon_from, out)?;
         self.last_t_ns = Some(s.t_ns);
         Ok(&self.assessment)
     }
@@ -505,8 +514,9 @@ impl Monitor {
         payload_estimated: bool,
     ) -> Result<Assessment, KernelError> {
         let mut out = Assessment::empty();
+        out.mass = *mass;
         self.model
-            .assess_into(s, mass, payload_kg, payload_estimated, &mut out)?;
+            .assess_into(s, payload_kg, payload_estimated, &mut None, &mut out)?;
         Ok(out)
     }
 }
@@ -668,32 +678,40 @@ impl Model {
         Ok(((target - r0) / slope).clamp(0.0, m.max_payload_kg * 1.5))
     }
 
-    /// The body of [`Monitor::assess_mass`], writing into `out` field by field (the
-    /// assessment is large; building it in place keeps it from being copied around).
+    /// The body of [`Monitor::assess_mass`] for the mass state in `out.mass`, writing into
+    /// `out` field by field (the assessment is large; building it in place keeps it from
+    /// being copied around). `polygon_from` names the prepared base `out.polygon` was last
+    /// copied from, so an unchanged support is not copied again.
     fn assess_into(
         &self,
         s: &Sample,
-        mass: &MassState,
         payload_kg: f64,
         payload_estimated: bool,
+        polygon_from: &mut Option<usize>,
         out: &mut Assessment,
     ) -> Result<(), KernelError> {
         let g = &self.geometry;
+        let mass = &out.mass;
         let load = self.load_for(s, mass);
         let (support, mut phase, reactions) = self.support_phase_reactions(s, mass, &load)?;
         // The support polygon: the prepared base, or the four-wheel polygon without the
         // tyres that have lifted (order kept, so it stays convex).
         let mut built = None;
+        // Prepared bases: 0 the free pivot, 1 + k the four-wheel ones.
+        let mut from = None;
         let base = match support {
-            Support::FreePivot => &self.bases.free_pivot,
+            Support::FreePivot => {
+                from = Some(0);
+                &self.bases.free_pivot
+            }
             Support::FourWheel { axle_angle_rad } => {
-                let cached = self
-                    .bases
-                    .prepared(axle_angle_rad)
-                    .map(|k| &self.bases.four_wheel[k]);
+                let cached = self.bases.prepared(axle_angle_rad);
                 let any_lifted = reactions.lifted.iter().any(|l| *l);
                 match cached {
-                    Some(base) if !any_lifted => base,
+                    Some(k) if !any_lifted => {
+                        from = Some(1 + k);
+                        &self.bases.four_wheel[k]
+                    }
                     _ => {
                         let full = g.four_wheel_polygon(axle_angle_rad);
                         let kept = full.retain(|id| {
@@ -711,7 +729,10 @@ impl Model {
             phase = Phase::PhaseII;
         }
         base.pyramid_into(&mut out.pyramid, &mass.cg_m, &load)?;
-        out.polygon = *base.polygon();
+        if from.is_none() || *polygon_from != from {
+            out.polygon = *base.polygon();
+            *polygon_from = from;
+        }
         let pyramid = &out.pyramid;
 
         let f_norm = load.force_n.norm();
@@ -793,7 +814,6 @@ impl Model {
         });
 
         out.t_ns = s.t_ns;
-        out.mass = *mass;
         out.payload_kg = payload_kg;
         out.load = load;
         out.reactions = reactions;

@@ -1,6 +1,7 @@
 //! `Monitor::step` on the reference machine: mass model → resultant load → reactions (free
 //! pivot, or four tyres with compliance at the stop) → stability pyramid with plane and
 //! force-angle margins → indices → load-cell cross-check. Seeded, varied inputs.
+//! `monitor_step_*` returns the assessment by value, `monitor_step_ref_*` borrows it.
 
 use std::hint::black_box;
 
@@ -39,6 +40,29 @@ fn samples(n: usize) -> Vec<Sample> {
         .collect()
 }
 
+/// Benchmarks `call` on a fresh monitor over `inputs`. Time only moves forward: each sample
+/// gets the next time stamp in place, not copied.
+fn bench_monitor(
+    c: &mut Criterion,
+    name: &str,
+    monitor: Monitor,
+    inputs: &[Sample],
+    mut call: impl FnMut(&mut Monitor, &Sample),
+) {
+    c.bench_function(name, |b| {
+        let mut inputs = inputs.to_vec();
+        let n = inputs.len();
+        let mut i = 0usize;
+        let mut mon = monitor;
+        b.iter(|| {
+            let s = &mut inputs[i % n];
+            s.t_ns = i as u64;
+            i += 1;
+            call(&mut mon, black_box(s));
+        })
+    });
+}
+
 fn bench_step(c: &mut Criterion) {
     let machine = MachineFile::reference()
         .machine()
@@ -50,32 +74,26 @@ fn bench_step(c: &mut Criterion) {
         ("locked", AxleMode::Locked),
     ] {
         let config = MonitorConfig::for_machine(&machine, axle, ReactionModel::Platform).unwrap();
-        c.bench_function(&format!("monitor_step_{name}"), |b| {
-            let mut inputs = inputs.clone();
-            let n = inputs.len();
-            let mut i = 0usize;
-            let mut mon = Monitor::new(machine, config).unwrap();
-            b.iter(|| {
-                // Time only moves forward; the sample is changed in place, not copied.
-                let s = &mut inputs[i % n];
-                s.t_ns = i as u64;
-                i += 1;
-                let assessment = mon.step(black_box(s));
+        let monitor = Monitor::new(machine, config).unwrap();
+        bench_monitor(
+            c,
+            &format!("monitor_step_{name}"),
+            monitor,
+            &inputs,
+            |m, s| {
+                let assessment = m.step(s);
                 black_box(&assessment);
-            })
-        });
-        c.bench_function(&format!("monitor_step_ref_{name}"), |b| {
-            let mut inputs = inputs.clone();
-            let n = inputs.len();
-            let mut i = 0usize;
-            let mut mon = Monitor::new(machine, config).unwrap();
-            b.iter(|| {
-                let s = &mut inputs[i % n];
-                s.t_ns = i as u64;
-                i += 1;
-                black_box(mon.step_ref(black_box(s)).map(|a| a.min_margin_rad))
-            })
-        });
+            },
+        );
+        bench_monitor(
+            c,
+            &format!("monitor_step_ref_{name}"),
+            monitor,
+            &inputs,
+            |m, s| {
+                black_box(m.step_ref(s).map(|a| a.min_margin_rad)).ok();
+            },
+        );
     }
 }
 

@@ -63,10 +63,9 @@ pub fn critical_roll_rate(
     let d = face.lever_m;
     let a = face.axis;
     let i_axis = (a.transpose() * inertia_kgm2 * a)[(0, 0)] + mass_kg * d * d;
-    let g_eff = force_n / mass_kg;
-    // 1 − cos θ = 2·sin²(θ/2), without cancellation for small margins.
+    // m·g_eff = |F|; 1 − cos θ = 2·sin²(θ/2), without cancellation for small margins.
     let half = crate::trig::sin_cos(0.5 * theta).0;
-    let energy = mass_kg * g_eff * d * 2.0 * half * half;
+    let energy = force_n * d * 2.0 * half * half;
     if i_axis > 0.0 {
         libm::sqrt(2.0 * energy / i_axis)
     } else {

@@ -8,6 +8,10 @@
 //! payload is known, flags a model mismatch (wrong attachment, wrong machine file).
 //!
 //! Same inputs, same outputs, bit for bit: time is passed in, nothing is read from the world.
+//!
+//! Speed: what does not depend on the sample (the supports' pyramid bases and tyre ground)
+//! is prepared in [`Monitor::new`]; each step writes its assessment in place, inside the
+//! monitor. [`Monitor::step_ref`] lends it out; [`Monitor::step`] copies it (≈ 1.5 KB).
 
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 

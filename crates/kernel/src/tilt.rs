@@ -236,28 +236,26 @@ mod tests {
         assert!(lim.tilt_rad.to_degrees() > 27.69);
     }
 
+    /// EP-1's limit at the heading of Test 4 (towards V1's normal), platform model.
+    fn ep1_at_test_4_heading(tyres: &Tyres, axle: AxleMode) -> TiltLimit {
+        let heading = 90f64.to_radians() + (0.628f64 / 1.75).atan();
+        let g = Geometry::reference();
+        tilt_limit(&g, tyres, &ep1(), heading, axle, ReactionModel::Platform)
+            .unwrap()
+            .unwrap()
+    }
+
     /// On a flat platform (no gaps) the locked machine's reactions do not depend on the tyre
     /// stiffness, so neither may its tip tilt: the active set must not be thrown by rounding
     /// at the front tyre's lift-off.
     #[test]
     fn locked_tip_tilt_does_not_depend_on_tyre_stiffness() {
-        let g = Geometry::reference();
-        let heading = 90f64.to_radians() + (0.628f64 / 1.75).atan();
         let tip = |k: f64| {
             let t = Tyres {
                 vertical_stiffness_n_per_m: k,
                 ..Tyres::default()
             };
-            let lim = tilt_limit(
-                &g,
-                &t,
-                &ep1(),
-                heading,
-                AxleMode::Locked,
-                ReactionModel::Platform,
-            )
-            .unwrap()
-            .unwrap();
+            let lim = ep1_at_test_4_heading(&t, AxleMode::Locked);
             (lim.tilt_rad, lim.tip_tilt_rad.unwrap())
         };
         let (lift, tip_ref) = tip(5.0e5);
@@ -271,39 +269,10 @@ mod tests {
 
     #[test]
     fn stops_tip_between_v1_and_v2_as_in_test_4() {
-        let g = Geometry::reference();
-        let heading = 90f64.to_radians() + (0.628f64 / 1.75).atan();
         let t = Tyres::default();
-        let free = tilt_limit(
-            &g,
-            &t,
-            &ep1(),
-            heading,
-            AxleMode::Free,
-            ReactionModel::Platform,
-        )
-        .unwrap()
-        .unwrap();
-        let locked = tilt_limit(
-            &g,
-            &t,
-            &ep1(),
-            heading,
-            AxleMode::Locked,
-            ReactionModel::Platform,
-        )
-        .unwrap()
-        .unwrap();
-        let stops = tilt_limit(
-            &g,
-            &t,
-            &ep1(),
-            heading,
-            AxleMode::Stops,
-            ReactionModel::Platform,
-        )
-        .unwrap()
-        .unwrap();
+        let free = ep1_at_test_4_heading(&t, AxleMode::Free);
+        let locked = ep1_at_test_4_heading(&t, AxleMode::Locked);
+        let stops = ep1_at_test_4_heading(&t, AxleMode::Stops);
         assert_abs_diff_eq!(stops.tilt_rad, free.tilt_rad, epsilon = 1e-9);
         let (v1, v2, c) = (
             free.tip_tilt_rad.unwrap().to_degrees(),

@@ -298,8 +298,9 @@ fn ground_frame(pts: &[Point3<f64>; 4]) -> (Rotation3<f64>, Point3<f64>) {
 }
 
 /// The ground under the four tyres for one axle angle, in the frame the compliance model
-/// works in ([`ground_frame`]): everything of [`ReactionModel::Platform`]'s four-wheel
-/// reactions that does not depend on the load. Prepare it once per support.
+/// works in (the plane through both rear contacts and the lower front one): everything of
+/// [`ReactionModel::Platform`]'s four-wheel reactions that does not depend on the load.
+/// Prepare it once per support.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TyreGround {
     ground_from_machine: Rotation3<f64>,

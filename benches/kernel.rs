@@ -51,11 +51,13 @@ fn bench_monitor(
 ) {
     c.bench_function(name, |b| {
         let mut inputs = inputs.to_vec();
-        let n = inputs.len();
+        // A power of two, so picking the next sample is a mask, not a division.
+        assert!(inputs.len().is_power_of_two());
+        let mask = inputs.len() - 1;
         let mut i = 0usize;
         let mut mon = monitor;
         b.iter(|| {
-            let s = &mut inputs[i % n];
+            let s = &mut inputs[i & mask];
             s.t_ns = i as u64;
             i += 1;
             call(&mut mon, black_box(s));

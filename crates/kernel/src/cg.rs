@@ -109,13 +109,6 @@ impl MassState {
     }
 }
 
-/// Adds a point mass `m` at `r` from the reference point: `m·(|r|²·1 − r·rᵀ)`.
-fn add_point_inertia(inertia: &mut Matrix3<f64>, m: f64, r: &Vector3<f64>) {
-    let (xx, yy, zz) = (m * r.x * r.x, m * r.y * r.y, m * r.z * r.z);
-    let (xy, xz, yz) = (m * r.x * r.y, m * r.x * r.z, m * r.y * r.z);
-    *inertia += Matrix3::new(yy + zz, -xy, -xz, -xy, xx + zz, -yz, -xz, -yz, xx + yy);
-}
-
 impl BoomModel {
     /// Effective geometric boom angle for a measured angle, rad.
     pub fn effective_angle_rad(&self, measured_rad: f64) -> f64 {
@@ -237,27 +230,51 @@ impl MassModel {
         let base = at(b.base_cg_along_m, b.base_cg_normal_m);
         let moving = at(b.moving_cg_along_m + extension_m, b.moving_cg_normal_m);
         let payload = at(b.tip_along_m + extension_m, b.tip_normal_m) + b.load_centre_from_tip_m;
+        // Second moments about the machine origin, `S = Σ m·r·rᵀ` (six entries), then about
+        // the CG, `S_G = S − M·c·cᵀ`, and `I_G = tr(S_G)·1 − S_G` plus the chassis' own
+        // `m·k²·1`: the products do not wait for the CG.
+        let c = self.chassis_cg_m.coords;
         let parts = [
-            (b.base_mass_kg, base),
-            (b.moving_mass_kg, moving),
-            (payload_kg, payload),
+            (self.chassis_mass_kg, c),
+            (b.base_mass_kg, base.coords),
+            (b.moving_mass_kg, moving.coords),
+            (payload_kg, payload.coords),
         ];
-        // Sums about the machine origin, then moved to the CG (parallel-axis theorem): the
-        // products do not wait for the CG.
-        let c = &self.chassis_cg_m;
-        let mc = self.chassis_mass_kg;
-        let mut mass = mc;
-        let mut moment = c.coords * mc;
-        let mut inertia =
-            Matrix3::identity() * (mc * self.chassis_gyration_m * self.chassis_gyration_m);
-        add_point_inertia(&mut inertia, mc, &c.coords);
-        for (m, p) in &parts {
+        let mut mass = 0.0;
+        let mut moment = Vector3::zeros();
+        let mut second = [0.0; 6];
+        for (m, r) in &parts {
+            let mr = r * *m;
             mass += m;
-            moment += p.coords * *m;
-            add_point_inertia(&mut inertia, *m, &p.coords);
+            moment += mr;
+            for (s, v) in second.iter_mut().zip([
+                mr.x * r.x,
+                mr.y * r.y,
+                mr.z * r.z,
+                mr.x * r.y,
+                mr.x * r.z,
+                mr.y * r.z,
+            ]) {
+                *s += v;
+            }
         }
         let cg = Point3::from(moment / mass);
-        add_point_inertia(&mut inertia, -mass, &cg.coords);
+        let g = &cg.coords;
+        let [xx, yy, zz, xy, xz, yz] = [
+            second[0] - g.x * moment.x,
+            second[1] - g.y * moment.y,
+            second[2] - g.z * moment.z,
+            second[3] - g.x * moment.y,
+            second[4] - g.x * moment.z,
+            second[5] - g.y * moment.z,
+        ];
+        let own = self.chassis_mass_kg * self.chassis_gyration_m * self.chassis_gyration_m;
+        #[rustfmt::skip]
+        let inertia = Matrix3::new(
+            own + yy + zz, -xy, -xz,
+            -xy, own + xx + zz, -yz,
+            -xz, -yz, own + xx + yy,
+        );
         *out = MassState {
             mass_kg: mass,
             cg_m: cg,
@@ -390,11 +407,33 @@ mod tests {
 
     #[test]
     fn inertia_is_symmetric_positive_and_parallel_axis_consistent() {
-        let s = model().state(0.5, 0.6, 800.0).unwrap();
+        let m = model();
+        let (angle, extension, payload) = (0.5, 0.6, 800.0);
+        let s = m.state(angle, extension, payload).unwrap();
         let i = s.inertia_kgm2;
         assert_relative_eq!(i, i.transpose(), epsilon = 1e-9);
         let eig = i.symmetric_eigenvalues();
         assert!(eig.iter().all(|e| *e > 0.0));
+        // Summed directly about the CG, part by part: m·(|d|²·1 − d·dᵀ), d = r − c.
+        let b = &m.boom;
+        let parts = [
+            (m.chassis_mass_kg, m.chassis_cg_m),
+            (
+                b.base_mass_kg,
+                b.point(angle, b.base_cg_along_m, b.base_cg_normal_m),
+            ),
+            (b.moving_mass_kg, s.moving_cg_m),
+            (payload, s.payload_cg_m),
+        ];
+        let k = m.chassis_gyration_m;
+        let mut direct = Matrix3::identity() * (m.chassis_mass_kg * k * k);
+        for (mass, r) in parts {
+            let d = r - s.cg_m;
+            direct += (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * mass;
+        }
+        assert_relative_eq!(i, direct, max_relative = 1e-12);
+        // The products of inertia are not all zero here (load centre off the centre line).
+        assert!(i[(0, 1)].abs() > 1.0 && i[(0, 2)].abs() > 1.0);
     }
 
     #[test]

@@ -180,8 +180,13 @@ pub(crate) fn check_param(value: f64, min: f64, max: f64, field: Field) -> Resul
 }
 
 /// Checks a measured input is finite and within `[min, max]`.
+#[inline(always)]
 pub(crate) fn check_input(value: f64, min: f64, max: f64, input: Input) -> Result<(), KernelError> {
-    if !value.is_finite() {
+    // The common case in one test: NaN fails both comparisons, infinities one of them
+    // (the limits are finite).
+    if value >= min && value <= max && value.is_finite() {
+        Ok(())
+    } else if !value.is_finite() {
         Err(KernelError::NonFinite { input })
     } else if value < min || value > max {
         Err(KernelError::OutOfRange {

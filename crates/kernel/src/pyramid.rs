@@ -247,8 +247,8 @@ impl PyramidBase {
             out.faces[i] = fg.face;
             args[i] = (fg.sin_plane, fg.y, fg.x);
         }
-        for (face, (sin_plane, y, x)) in out.faces.iter_mut().zip(args).take(len) {
-            face.plane_angle_rad = libm::asin(sin_plane.clamp(-1.0, 1.0));
+        for (face, &(sin_plane, y, x)) in out.faces[..len].iter_mut().zip(&args[..len]) {
+            face.plane_angle_rad = trig::asin(sin_plane.clamp(-1.0, 1.0));
             face.force_angle_rad = trig::atan2(y, x);
         }
         out.critical = 0;

@@ -1,5 +1,5 @@
-//! Trigonometry for the per-cycle path: `atan2`, and `sin`/`cos` of angles within ±π/2, as
-//! short polynomials.
+//! Trigonometry for the per-cycle path: `atan2`, `asin`, and `sin`/`cos` of angles within
+//! ±π/2, as short polynomials.
 //!
 //! libm's versions are correct to an ulp everywhere, and spend most of their time on range
 //! reduction and special cases a cycle never meets (a `Monitor::step` calls about eight of
@@ -9,7 +9,8 @@
 //!
 //! The coefficients are Chebyshev fits (mpmath `chebyfit`, 50 digits) in `z = x²`:
 //! `atan(u) = u·P(u²)` on `|u| ≤ tan(π/8)`, `sin(x) = x·S(x²)` and `cos(x) = C(x²)` on
-//! `|x| ≤ π/2`; the fit errors (3e-17, 2e-19, 6e-21) are below f64 rounding.
+//! `|x| ≤ π/2`, `asin(x) = x + x³·A(x²)` on `|x| ≤ 1/2`; the fit errors (3e-17, 2e-19,
+//! 6e-21, 6e-17 relative) are below f64 rounding.
 
 use core::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
@@ -55,6 +56,21 @@ const COS: [f64; 10] = [
     -1.511_982_783_421_799_5e-16,
 ];
 
+const ASIN: [f64; 12] = [
+    0.166_666_666_666_666_5,
+    0.075_000_000_000_207_64,
+    0.044_642_857_103_423_646,
+    0.030_381_947_367_098_48,
+    0.022_372_047_631_744_51,
+    0.017_355_259_955_786_323,
+    0.013_929_652_902_326_633,
+    0.011_875_494_382_636_922,
+    0.007_802_949_477_353_317_5,
+    0.016_035_514_349_148_82,
+    -0.010_749_050_339_697_808,
+    0.028_169_218_060_881_414,
+];
+
 /// `Σ c[i]·zⁱ`, as two Horner chains in z² (even and odd terms) that run in parallel.
 #[inline(always)]
 fn poly<const N: usize>(z: f64, c: &[f64; N]) -> f64 {
@@ -74,10 +90,6 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     let (ax, ay) = (x.abs(), y.abs());
     let swap = ay > ax;
     let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
-    // Both zero, an infinity, or x NaN.
-    if !(den > 0.0 && den < f64::INFINITY) {
-        return libm::atan2(y, x);
-    }
     // t = num/den; above tan(π/8) use (t − 1)/(t + 1) = (num − den)/(num + den): one
     // division either way.
     let reduce = num > TAN_FRAC_PI_8 * den;
@@ -86,6 +98,11 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     } else {
         num / den
     };
+    // Both zero, a NaN or an infinity give a NaN quotient; near the largest finite values
+    // `num + den` could overflow.
+    if u.is_nan() || den > 1e300 {
+        return libm::atan2(y, x);
+    }
     let mut r = u * poly(u * u, &ATAN);
     if reduce {
         r += FRAC_PI_4;
@@ -97,6 +114,23 @@ pub fn atan2(y: f64, x: f64) -> f64 {
         r = PI - r;
     }
     r.copysign(y)
+}
+
+/// Arcsine, rad, for `x` in `[−1, 1]` (NaN outside, as libm).
+#[inline]
+pub fn asin(x: f64) -> f64 {
+    let a = x.abs();
+    if a <= 0.5 {
+        let z = x * x;
+        x + x * z * poly(z, &ASIN)
+    } else if a <= 1.0 {
+        // asin(a) = π/2 − 2·asin(w), w = √((1 − a)/2) ≤ 1/2 (1 − a is exact here).
+        let z = 0.5 * (1.0 - a);
+        let w = libm::sqrt(z);
+        (FRAC_PI_2 - 2.0 * (w + w * z * poly(z, &ASIN))).copysign(x)
+    } else {
+        libm::asin(x)
+    }
 }
 
 /// `(sin x, cos x)`.
@@ -181,6 +215,9 @@ mod tests {
             (1.0, inf),
             (1.0, -inf),
             (inf, 1.0),
+            (1.7e308, 1e308),
+            (-1e308, 1.7e308),
+            (f64::MAX, f64::MAX),
         ];
         for (y, x) in cases {
             let (a, b) = (atan2(y, x), libm::atan2(y, x));
@@ -189,6 +226,34 @@ mod tests {
         assert!(atan2(f64::NAN, 1.0).is_nan());
         assert!(atan2(1.0, f64::NAN).is_nan());
         assert!(atan2(f64::NAN, f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn asin_matches_libm() {
+        let mut worst: f64 = 0.0;
+        let edges = [
+            0.0,
+            -0.0,
+            1e-300,
+            1e-8,
+            0.5,
+            -0.5,
+            0.5 + 1e-16,
+            0.5 - 1e-16,
+            0.9,
+            0.975,
+        ];
+        let ends = [1.0 - 1e-16, 1.0, -1.0];
+        for x in spread(11, 200_000, -1.0, 1.0).chain(edges).chain(ends) {
+            let b = libm::asin(x);
+            let err = (asin(x) - b).abs() / b.abs().max(f64::MIN_POSITIVE);
+            worst = worst.max(err);
+        }
+        // Two units in the last place, relative.
+        assert!(worst <= 4.5e-16, "max relative error {worst:e}");
+        assert_eq!(asin(-0.0).to_bits(), (-0.0f64).to_bits());
+        assert_eq!(asin(1.0), core::f64::consts::FRAC_PI_2);
+        assert!(asin(1.0 + 1e-15).is_nan() && asin(f64::NAN).is_nan() && asin(-2.0).is_nan());
     }
 
     #[test]

@@ -182,8 +182,7 @@ pub(crate) fn check_param(value: f64, min: f64, max: f64, field: Field) -> Resul
 /// Checks a measured input is finite and within `[min, max]`.
 #[inline(always)]
 pub(crate) fn check_input(value: f64, min: f64, max: f64, input: Input) -> Result<(), KernelError> {
-    // The common case in one test: NaN fails both comparisons, infinities one of them
-    // (the limits are finite).
+    // The common case first, in one branch; which error it is only when it fails.
     if value >= min && value <= max && value.is_finite() {
         Ok(())
     } else if !value.is_finite() {

@@ -8,6 +8,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 mod cg;
+mod compliance;
 mod error;
 pub mod frames;
 mod geometry;
@@ -23,6 +24,7 @@ mod transfer;
 mod trig;
 
 pub use cg::{cg_from_dual_weighing, BoomModel, MassModel, MassState, TiltedWeighing, WheelLoads};
+pub use compliance::TyreContacts;
 pub use error::{Field, KernelError};
 pub use frames::{Attitude, GRAVITY_MPS2};
 pub use geometry::{ContactId, Edge, Geometry, Side, SupportPolygon, MAX_CONTACTS};

@@ -343,24 +343,38 @@ impl Assessment {
 
 /// What a monitor prepares once for the supports it meets every cycle: the free-pivot
 /// triangle's pyramid base, and for the four-wheel support with the axle centred and at
-/// either stop the pyramid base and the ground under the tyres.
+/// either stop the ground under the tyres and the pyramid bases of all four tyres and of
+/// each three (one lifted).
 #[derive(Clone, Copy, Debug)]
 struct Bases {
     free_pivot: PyramidBase,
-    /// Axle centred, at `+stop`, at `−stop`.
-    four_wheel: [PyramidBase; 3],
+    /// Axle centred, at `+stop`, at `−stop`; per angle indexed by the lifted tyre
+    /// ([`WHEELS`] order), or [`ALL_FOUR`] for none.
+    four_wheel: [[PyramidBase; 5]; 3],
     ground: [TyreGround; 3],
     stop_rad: f64,
 }
 
+/// Index of the four-tyre base in [`Bases::four_wheel`].
+const ALL_FOUR: usize = 4;
+
 impl Bases {
-    fn new(g: &Geometry) -> Bases {
+    fn new(g: &Geometry, tyres: &Tyres) -> Bases {
         let stop = g.axle_stop_rad;
         let angles = [0.0, stop, -stop];
+        let four_wheel = angles.map(|a| {
+            let full = g.four_wheel_polygon(a);
+            core::array::from_fn(|j| {
+                let kept = WHEELS
+                    .get(j)
+                    .and_then(|lifted| full.retain(|id| id != *lifted));
+                PyramidBase::new(&kept.unwrap_or(full))
+            })
+        });
         Bases {
             free_pivot: PyramidBase::new(&g.free_pivot_triangle()),
-            four_wheel: angles.map(|a| PyramidBase::new(&g.four_wheel_polygon(a))),
-            ground: angles.map(|a| TyreGround::new(g, a)),
+            four_wheel,
+            ground: angles.map(|a| TyreGround::new(g, tyres, a)),
             stop_rad: stop,
         }
     }
@@ -412,7 +426,7 @@ impl Monitor {
             load_cell: machine.load_cell,
             mass: Some(machine.mass),
             config,
-            bases: Bases::new(&machine.geometry),
+            bases: Bases::new(&machine.geometry, &machine.tyres),
         }))
     }
 
@@ -435,7 +449,7 @@ impl Monitor {
             load_cell,
             mass: None,
             config,
-            bases: Bases::new(&geometry),
+            bases: Bases::new(&geometry, &tyres),
         }))
     }
 
@@ -602,7 +616,7 @@ impl Model {
         {
             if let Some(k) = self.bases.prepared(axle_angle_rad) {
                 let ground = &self.bases.ground[k];
-                return four_wheel_reactions(ground, &self.tyres, &mass.cg_m, load);
+                return four_wheel_reactions(ground, &mass.cg_m, load);
             }
         }
         let global_from_machine = match self.config.model {
@@ -701,7 +715,7 @@ impl Model {
         // The support polygon: the prepared base, or the four-wheel polygon without the
         // tyres that have lifted (order kept, so it stays convex).
         let mut built = None;
-        // Prepared bases: 0 the free pivot, 1 + k the four-wheel ones.
+        // Prepared bases: 0 the free pivot, 1 + 5·k + j the four-wheel ones.
         let mut from = None;
         let base = match support {
             Support::FreePivot => {
@@ -709,12 +723,17 @@ impl Model {
                 &self.bases.free_pivot
             }
             Support::FourWheel { axle_angle_rad } => {
-                let cached = self.bases.prepared(axle_angle_rad);
-                let any_lifted = reactions.lifted.iter().any(|l| *l);
-                match cached {
-                    Some(k) if !any_lifted => {
-                        from = Some(1 + k);
-                        &self.bases.four_wheel[k]
+                let lifted = &reactions.lifted;
+                // None lifted, or which one; two or more leave no prepared base.
+                let subset = match lifted.iter().filter(|l| **l).count() {
+                    0 => Some(ALL_FOUR),
+                    1 => lifted.iter().position(|l| *l),
+                    _ => None,
+                };
+                match (self.bases.prepared(axle_angle_rad), subset) {
+                    (Some(k), Some(j)) => {
+                        from = Some(1 + 5 * k + j);
+                        &self.bases.four_wheel[k][j]
                     }
                     _ => {
                         let full = g.four_wheel_polygon(axle_angle_rad);
@@ -722,7 +741,7 @@ impl Model {
                             WHEELS
                                 .iter()
                                 .position(|w| *w == id)
-                                .is_none_or(|j| !reactions.lifted[j])
+                                .is_none_or(|j| !lifted[j])
                         });
                         built.insert(PyramidBase::new(&kept.unwrap_or(full)))
                     }

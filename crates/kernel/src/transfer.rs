@@ -20,6 +20,7 @@
 
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 
+use crate::compliance::TyreContacts;
 use crate::error::KernelError;
 use crate::geometry::{ContactId, Geometry};
 use crate::loads::Load;
@@ -135,107 +136,6 @@ fn platform_rhs(g: &Point3<f64>, load: &Load) -> Vector3<f64> {
     )
 }
 
-/// Four tyres on a plane with compliance: `points` are the tyre contacts in a frame whose
-/// z = 0 plane is the ground (z > 0 is a gap), `rhs` the equilibrium right-hand side in that
-/// frame, `coords[j] = (x, y)` the moment arms used by the equations.
-fn four_tyres(
-    coords: [(f64, f64); 4],
-    gaps: [f64; 4],
-    k: f64,
-    rhs: Vector3<f64>,
-) -> Result<([f64; 4], bool), KernelError> {
-    // Start from the tyres touching the ground; at least the three lowest.
-    let mut order = [0usize, 1, 2, 3];
-    order.sort_unstable_by(|a, b| gaps[*a].total_cmp(&gaps[*b]));
-    let mut active = [false; 4];
-    for (rank, j) in order.iter().enumerate() {
-        active[*j] = rank < 3 || gaps[*j] <= 1e-9;
-    }
-    // Tolerances relative to the normal load, far above rounding: a tyre exactly at lift-off
-    // must not be dropped and re-added on rounding noise alone.
-    let tol_n = 1e-9 * libm::fabs(rhs.x).max(1.0);
-    for _ in 0..16 {
-        let count = active.iter().filter(|a| **a).count();
-        if count < 3 {
-            break;
-        }
-        let mut kk = Matrix3::zeros();
-        let mut b = rhs;
-        for j in 0..4 {
-            if active[j] {
-                let v = Vector3::new(1.0, coords[j].1, coords[j].0);
-                kk += v * v.transpose() * k;
-                b += v * (k * gaps[j]);
-            }
-        }
-        let Some(inv) = kk.try_inverse() else { break };
-        let q = inv * b;
-        let mut n = [0.0; 4];
-        let mut deflection = [0.0; 4];
-        for j in 0..4 {
-            deflection[j] = q[0] + q[1] * coords[j].1 + q[2] * coords[j].0 - gaps[j];
-            n[j] = if active[j] { k * deflection[j] } else { 0.0 };
-        }
-        // Remove the most negative active tyre, else add the deepest penetrating one.
-        let mut worst: Option<(usize, f64)> = None;
-        for j in 0..4 {
-            if active[j] && n[j] < -tol_n && worst.is_none_or(|w| n[j] < w.1) {
-                worst = Some((j, n[j]));
-            }
-        }
-        if let Some((j, _)) = worst {
-            active[j] = false;
-            continue;
-        }
-        let mut deepest: Option<(usize, f64)> = None;
-        for j in 0..4 {
-            if !active[j]
-                && k * deflection[j] > tol_n
-                && deepest.is_none_or(|d| deflection[j] > d.1)
-            {
-                deepest = Some((j, deflection[j]));
-            }
-        }
-        match deepest {
-            Some((j, _)) => active[j] = true,
-            None => {
-                // Admissible: what is left negative is zero within the tolerance.
-                for v in n.iter_mut() {
-                    *v = v.max(0.0);
-                }
-                return Ok((n, true));
-            }
-        }
-    }
-    // No admissible contact set: the machine tips. Report the rigid three-tyre solution that
-    // is closest to admissible (largest minimum reaction), negative values and all, so the
-    // caller sees which support would have to pull. Choosing by value keeps y → −y symmetry.
-    let mut best: Option<([f64; 4], f64)> = None;
-    for drop in 0..4 {
-        let mut idx = [0usize; 3];
-        let mut c = 0;
-        for j in 0..4 {
-            if j != drop {
-                idx[c] = j;
-                c += 1;
-            }
-        }
-        let Ok(sol) = solve3([coords[idx[0]], coords[idx[1]], coords[idx[2]]], rhs) else {
-            continue;
-        };
-        let mut n = [0.0; 4];
-        for (c, j) in idx.iter().enumerate() {
-            n[*j] = sol[c];
-        }
-        let worst = sol.min();
-        if best.is_none_or(|b| worst > b.1) {
-            best = Some((n, worst));
-        }
-    }
-    let (n, _) = best.ok_or(KernelError::Singular)?;
-    Ok((n, false))
-}
-
 fn finish(normal_n: [f64; 4], rear_resultant_y_m: f64, equilibrium: bool) -> Reactions {
     let mut lifted = [false; 4];
     for j in 0..4 {
@@ -306,17 +206,15 @@ pub struct TyreGround {
     ground_from_machine: Rotation3<f64>,
     /// The ground frame's origin, machine frame.
     origin: Point3<f64>,
-    /// Tyre contacts in the ground frame, [`WHEELS`] order: `(x, y)` and the gap above the
-    /// ground (≥ 0).
-    coords: [(f64, f64); 4],
-    gaps: [f64; 4],
+    /// The tyres on that ground, [`WHEELS`] order.
+    contacts: TyreContacts,
     /// Machine-frame y of the rear-right and rear-left contacts.
     rear_y: (f64, f64),
 }
 
 impl TyreGround {
     /// The ground for the axle at `axle_angle_rad` relative to the chassis.
-    pub fn new(geometry: &Geometry, axle_angle_rad: f64) -> TyreGround {
+    pub fn new(geometry: &Geometry, tyres: &Tyres, axle_angle_rad: f64) -> TyreGround {
         let (rr, rl) = geometry.rear_contacts_rotated(axle_angle_rad);
         let pts = [geometry.fr(), geometry.fl(), rr, rl];
         let (ground_from_machine, origin) = ground_frame(&pts);
@@ -330,8 +228,7 @@ impl TyreGround {
         TyreGround {
             ground_from_machine,
             origin,
-            coords,
-            gaps,
+            contacts: TyreContacts::new(coords, gaps, tyres.vertical_stiffness_n_per_m),
             rear_y: (rr.y, rl.y),
         }
     }
@@ -341,7 +238,6 @@ impl TyreGround {
 /// at `cg_m` (machine frame).
 pub fn four_wheel_reactions(
     ground: &TyreGround,
-    tyres: &Tyres,
     cg_m: &Point3<f64>,
     load: &Load,
 ) -> Result<Reactions, KernelError> {
@@ -357,12 +253,7 @@ pub fn four_wheel_reactions(
     if !(load_g.force_n.z < -1e-9 * load_g.force_n.norm().max(1.0)) {
         return Err(KernelError::NoDownforce);
     }
-    let (n, eq) = four_tyres(
-        ground.coords,
-        ground.gaps,
-        tyres.vertical_stiffness_n_per_m,
-        platform_rhs(&g, &load_g),
-    )?;
+    let (n, eq) = ground.contacts.reactions(&platform_rhs(&g, &load_g))?;
     Ok(finish(
         n,
         rear_resultant_y(&n, ground.rear_y.0, ground.rear_y.1),
@@ -426,8 +317,7 @@ pub fn reactions(
             Ok(finish([n[0], n[1], n[2] - rl, rl], y_res, true))
         }
         (Support::FourWheel { axle_angle_rad }, ReactionModel::Platform) => four_wheel_reactions(
-            &TyreGround::new(geometry, axle_angle_rad),
-            tyres,
+            &TyreGround::new(geometry, tyres, axle_angle_rad),
             cg_m,
             load,
         ),
@@ -446,12 +336,8 @@ pub fn reactions(
                 let q = r * pts[j];
                 coords[j] = (q.x - g.x, q.y - g.y);
             }
-            let (n, eq) = four_tyres(
-                coords,
-                [0.0; 4],
-                tyres.vertical_stiffness_n_per_m,
-                Vector3::new(-f.z, -m.x, m.y),
-            )?;
+            let (n, eq) = TyreContacts::new(coords, [0.0; 4], tyres.vertical_stiffness_n_per_m)
+                .reactions(&Vector3::new(-f.z, -m.x, m.y))?;
             Ok(finish(n, rear_resultant_y(&n, rr.y, rl.y), eq))
         }
     }
@@ -476,12 +362,8 @@ pub fn reactions_on_ground(
         coords[j] = (wheels[j].x, wheels[j].y);
         gaps[j] = wheels[j].z.max(0.0);
     }
-    let (n, eq) = four_tyres(
-        coords,
-        gaps,
-        tyres.vertical_stiffness_n_per_m,
-        platform_rhs(cg_ground_m, load_ground),
-    )?;
+    let (n, eq) = TyreContacts::new(coords, gaps, tyres.vertical_stiffness_n_per_m)
+        .reactions(&platform_rhs(cg_ground_m, load_ground))?;
     Ok(finish(
         n,
         rear_resultant_y(&n, wheels[2].y, wheels[3].y),

@@ -411,4 +411,94 @@ mod tests {
             epsilon = 1e-9
         );
     }
+
+    /// One face built from its definition, with libm and no shortcuts: the plane through G
+    /// and the edge, its normal `ŵ` oriented towards the polygon's centroid, the plane angle
+    /// `asin(F·ŵ/|F|)`, and the force angle from `l` (G to the edge line, perpendicular) to
+    /// `F* = (F·l̂)·l̂ + (F·ŵ + c·(M·â)/|l|)·ŵ`, `c = (l̂ × â)·ŵ`, measured towards `ŵ`.
+    fn direct_face(polygon: &SupportPolygon, i: usize, g: &Point3<f64>, load: &Load) -> Face {
+        let edge = polygon.edge(i);
+        let (p, q) = edge.table_order();
+        let n = (p - g).cross(&(q - g));
+        let s = n.dot(&(polygon.centroid() - g)).signum();
+        let w = n * (s / n.norm());
+        let a = (edge.b.1 - edge.a.1).normalize();
+        let l = (p - g) - a * (p - g).dot(&a);
+        let l_hat = l.normalize();
+        let (f, m) = (&load.force_n, &load.moment_nm);
+        let c = l_hat.cross(&a).dot(&w);
+        let f_star = l_hat * f.dot(&l_hat) + w * (f.dot(&w) + c * m.dot(&a) / l.norm());
+        Face {
+            side: edge.side,
+            ends: (edge.a.0, edge.b.0),
+            plane: [n.x, n.y, n.z, -n.dot(&p.coords)],
+            plane_angle_rad: libm::asin(f.dot(&w) / f.norm()),
+            force_angle_rad: libm::atan2(f_star.dot(&w), f_star.dot(&l_hat)),
+            lever_m: l.norm(),
+            axis: a,
+        }
+    }
+
+    #[test]
+    fn faces_match_their_direct_construction() {
+        let g = Geometry::reference();
+        let stop = g.axle_stop_rad;
+        let polygons = [
+            g.free_pivot_triangle(),
+            g.four_wheel_polygon(0.0),
+            g.four_wheel_polygon(stop),
+            g.four_wheel_polygon(-stop),
+            g.four_wheel_polygon(0.0)
+                .retain(|id| id != crate::ContactId::RearRight)
+                .unwrap(),
+        ];
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut checked = 0;
+        for polygon in &polygons {
+            let base = PyramidBase::new(polygon);
+            for _ in 0..2_000 {
+                let cg = Point3::new(-0.5 + 3.0 * next(), -1.0 + 2.0 * next(), 1.0 + 2.0 * next());
+                let w = 30_000.0 * (0.2 + next());
+                let load = Load {
+                    force_n: Vector3::new(0.6 * (next() - 0.5), 0.6 * (next() - 0.5), -1.0) * w,
+                    moment_nm: Vector3::new(next() - 0.5, next() - 0.5, next() - 0.5) * w,
+                };
+                let p = base.pyramid(&cg, &load).unwrap();
+                assert_eq!(p.faces().len(), polygon.len());
+                for (i, face) in p.faces().iter().enumerate() {
+                    let want = direct_face(polygon, i, &cg, &load);
+                    assert_eq!((face.side, face.ends), (want.side, want.ends));
+                    for k in 0..4 {
+                        assert_abs_diff_eq!(face.plane[k], want.plane[k], epsilon = 1e-12);
+                    }
+                    assert_abs_diff_eq!(
+                        face.plane_angle_rad,
+                        want.plane_angle_rad,
+                        epsilon = 1e-12
+                    );
+                    assert_abs_diff_eq!(
+                        face.force_angle_rad,
+                        want.force_angle_rad,
+                        epsilon = 1e-12
+                    );
+                    assert_abs_diff_eq!(face.lever_m, want.lever_m, epsilon = 1e-12);
+                    assert_abs_diff_eq!(face.axis, want.axis, epsilon = 1e-12);
+                    checked += 1;
+                }
+                let critical = p
+                    .faces()
+                    .iter()
+                    .map(|f| f.plane_angle_rad)
+                    .fold(f64::INFINITY, f64::min);
+                assert_eq!(p.critical().plane_angle_rad, critical);
+            }
+        }
+        assert_eq!(checked, 2_000 * (3 + 4 + 4 + 4 + 3));
+    }
 }

@@ -276,8 +276,9 @@ pub struct Assessment {
     pub polygon: SupportPolygon,
     /// The stability pyramid.
     pub pyramid: Pyramid,
-    /// Margins per side, `[front, rear, left, right]`.
-    pub sides: [SideMargin; 4],
+    /// Normalised margin (eq 18) per side, `[front, rear, left, right]`, infinite for a side
+    /// the polygon has no edge on (see [`Assessment::side`]).
+    pub normalised: [f64; 4],
     /// Side with the smallest plane-angle margin.
     pub critical: Side,
     /// That margin, rad.
@@ -319,7 +320,7 @@ impl Assessment {
             support: Support::FreePivot,
             polygon: SupportPolygon::EMPTY,
             pyramid: Pyramid::EMPTY,
-            sides: [SideMargin::ABSENT; 4],
+            normalised: [f64::INFINITY; 4],
             critical: Side::Front,
             min_margin_rad: 0.0,
             min_normalised: 0.0,
@@ -335,9 +336,23 @@ impl Assessment {
         }
     }
 
-    /// Margins of one side.
-    pub fn side(&self, side: Side) -> &SideMargin {
-        &self.sides[side.index()]
+    /// Margins of one side: its most critical face's, or [`SideMargin::ABSENT`].
+    pub fn side(&self, side: Side) -> SideMargin {
+        match self.pyramid.side(side) {
+            Some(face) => SideMargin {
+                present: true,
+                plane_angle_rad: face.plane_angle_rad,
+                force_angle_rad: face.force_angle_rad,
+                normalised: self.normalised[side.index()],
+                ends: face.ends,
+            },
+            None => SideMargin::ABSENT,
+        }
+    }
+
+    /// Margins of every side, `[front, rear, left, right]`.
+    pub fn sides(&self) -> [SideMargin; 4] {
+        Side::ALL.map(|side| self.side(side))
     }
 }
 
@@ -542,45 +557,36 @@ impl Monitor {
 impl Model {
     fn check(&self, s: &Sample) -> Result<(), KernelError> {
         let c = &self.config;
-        check_input(
-            s.attitude.pitch_rad,
-            -c.max_attitude_rad,
-            c.max_attitude_rad,
-            Input::Pitch,
-        )?;
-        check_input(
-            s.attitude.roll_rad,
-            -c.max_attitude_rad,
-            c.max_attitude_rad,
-            Input::Roll,
-        )?;
-        check_input(
-            s.roll_rate_rad_s,
-            -c.max_rate_rad_s,
-            c.max_rate_rad_s,
-            Input::RollRate,
-        )?;
-        check_input(
-            s.pitch_rate_rad_s,
-            -c.max_rate_rad_s,
-            c.max_rate_rad_s,
-            Input::PitchRate,
-        )?;
-        let a = c.max_accel_mps2;
-        check_input(s.accel_mps2.x, -a, a, Input::AccelX)?;
-        check_input(s.accel_mps2.y, -a, a, Input::AccelY)?;
-        check_input(s.accel_mps2.z, -a, a, Input::AccelZ)?;
-        if let Some(l) = s.rear_axle_load_n {
-            check_input(
-                l,
-                c.load_cell_range_n.0,
-                c.load_cell_range_n.1,
-                Input::RearAxleLoad,
-            )?;
-        }
-        if let Some(x) = s.axle_angle_rad {
-            let lim = self.geometry.axle_stop_rad + 5f64.to_radians();
-            check_input(x, -lim, lim, Input::AxleAngle)?;
+        let (att, rate, acc) = (c.max_attitude_rad, c.max_rate_rad_s, c.max_accel_mps2);
+        let (cell_lo, cell_hi) = c.load_cell_range_n;
+        let axle = self.geometry.axle_stop_rad + 5f64.to_radians();
+        let within = |v: f64, lim: f64| (v >= -lim) & (v <= lim);
+        // The common case as one chain of comparisons, no branch per input (the limits are
+        // validated finite, so a NaN or an infinity fails a comparison too); which input is
+        // wrong only when one is.
+        let cell = s.rear_axle_load_n.unwrap_or(cell_lo);
+        let all_in = within(s.attitude.pitch_rad, att)
+            & within(s.attitude.roll_rad, att)
+            & within(s.roll_rate_rad_s, rate)
+            & within(s.pitch_rate_rad_s, rate)
+            & within(s.accel_mps2.x, acc)
+            & within(s.accel_mps2.y, acc)
+            & within(s.accel_mps2.z, acc)
+            & (cell >= cell_lo)
+            & (cell <= cell_hi)
+            & within(s.axle_angle_rad.unwrap_or(0.0), axle);
+        if !all_in {
+            check_input(s.attitude.pitch_rad, -att, att, Input::Pitch)?;
+            check_input(s.attitude.roll_rad, -att, att, Input::Roll)?;
+            check_input(s.roll_rate_rad_s, -rate, rate, Input::RollRate)?;
+            check_input(s.pitch_rate_rad_s, -rate, rate, Input::PitchRate)?;
+            check_input(s.accel_mps2.x, -acc, acc, Input::AccelX)?;
+            check_input(s.accel_mps2.y, -acc, acc, Input::AccelY)?;
+            check_input(s.accel_mps2.z, -acc, acc, Input::AccelZ)?;
+            check_input(cell, cell_lo, cell_hi, Input::RearAxleLoad)?;
+            if let Some(x) = s.axle_angle_rad {
+                check_input(x, -axle, axle, Input::AxleAngle)?;
+            }
         }
         for f in s.functional() {
             for v in f.position_m.coords.iter().chain(f.accel_rel_mps2.iter()) {
@@ -762,20 +768,14 @@ impl Model {
         let nominal = &self.config.nominal;
         let mut min_norm = f64::INFINITY;
         for side in Side::ALL {
-            out.sides[side.index()] = match pyramid.side(side) {
+            out.normalised[side.index()] = match pyramid.side(side) {
                 Some(face) => {
                     let normalised = face.plane_angle_rad * f_norm
                         / (nominal.margin_rad[side.index()] * nominal.force_n);
                     min_norm = min_norm.min(normalised);
-                    SideMargin {
-                        present: true,
-                        plane_angle_rad: face.plane_angle_rad,
-                        force_angle_rad: face.force_angle_rad,
-                        normalised,
-                        ends: face.ends,
-                    }
+                    normalised
                 }
-                None => SideMargin::ABSENT,
+                None => f64::INFINITY,
             };
         }
         let critical_face = pyramid.critical();
@@ -912,7 +912,7 @@ pub(crate) mod tests {
         assert_abs_diff_eq!(a.reactions.total_n(), a.mass.weight_n(), epsilon = 1e-6);
         assert_eq!(a.phase, Phase::PhaseI);
         assert!(a
-            .sides
+            .sides()
             .iter()
             .filter(|s| s.present)
             .all(|s| s.plane_angle_rad > 0.0));
@@ -1063,7 +1063,7 @@ pub(crate) mod tests {
         s.rear_axle_load_n = Some(3000.0);
         let a = monitor(AxleMode::Stops).step(&s).unwrap();
         let b = monitor(AxleMode::Stops).step(&s).unwrap();
-        for (x, y) in a.sides.iter().zip(b.sides.iter()) {
+        for (x, y) in a.sides().iter().zip(b.sides().iter()) {
             assert_eq!(x.plane_angle_rad.to_bits(), y.plane_angle_rad.to_bits());
             assert_eq!(x.force_angle_rad.to_bits(), y.force_angle_rad.to_bits());
         }

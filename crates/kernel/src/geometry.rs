@@ -184,7 +184,7 @@ impl Side {
 
 /// A convex support polygon: its vertices in counter-clockwise order seen from above
 /// (machine +z), each with its [`ContactId`]. Vertices may be elevated (the pivot P).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug)]
 pub struct SupportPolygon {
     ids: [ContactId; MAX_CONTACTS],
     points: [Point3<f64>; MAX_CONTACTS],
@@ -220,7 +220,28 @@ impl Edge {
     }
 }
 
+// By hand: entries past `len` mean nothing (see [`SupportPolygon::assign`]).
+impl PartialEq for SupportPolygon {
+    fn eq(&self, other: &SupportPolygon) -> bool {
+        self.ids() == other.ids() && self.points() == other.points()
+    }
+}
+
 impl SupportPolygon {
+    /// Makes `self` equal to `other`, vertex by vertex: a copy of what is used (a monitor
+    /// does this whenever the support changes), where `*self = *other` copies all
+    /// [`MAX_CONTACTS`] slots with one call to the C library's `memcpy`.
+    #[inline]
+    pub(crate) fn assign(&mut self, other: &SupportPolygon) {
+        for i in 0..MAX_CONTACTS {
+            if i < other.len {
+                self.ids[i] = other.ids[i];
+                self.points[i] = other.points[i];
+            }
+        }
+        self.len = other.len;
+    }
+
     /// No vertices: a placeholder to be overwritten.
     pub(crate) const EMPTY: SupportPolygon = SupportPolygon {
         ids: [ContactId::Pivot; MAX_CONTACTS],

@@ -730,25 +730,20 @@ impl Model {
             }
             Support::FourWheel { axle_angle_rad } => {
                 let lifted = &reactions.lifted;
-                // None lifted, or which one; two or more leave no prepared base.
+                // The lifted tyre when one is; with none, or with two or more (fewer
+                // than three contacts left: the machine tips), the four-tyre polygon.
                 let subset = match lifted.iter().filter(|l| **l).count() {
-                    0 => Some(ALL_FOUR),
-                    1 => lifted.iter().position(|l| *l),
-                    _ => None,
+                    1 => lifted.iter().position(|l| *l).unwrap_or(ALL_FOUR),
+                    _ => ALL_FOUR,
                 };
-                match (self.bases.prepared(axle_angle_rad), subset) {
-                    (Some(k), Some(j)) => {
-                        from = Some(1 + 5 * k + j);
-                        &self.bases.four_wheel[k][j]
+                match self.bases.prepared(axle_angle_rad) {
+                    Some(k) => {
+                        from = Some(1 + 5 * k + subset);
+                        &self.bases.four_wheel[k][subset]
                     }
-                    _ => {
+                    None => {
                         let full = g.four_wheel_polygon(axle_angle_rad);
-                        let kept = full.retain(|id| {
-                            WHEELS
-                                .iter()
-                                .position(|w| *w == id)
-                                .is_none_or(|j| !lifted[j])
-                        });
+                        let kept = full.retain(|id| WHEELS.get(subset) != Some(&id));
                         built.insert(PyramidBase::new(&kept.unwrap_or(full)))
                     }
                 }
@@ -759,7 +754,7 @@ impl Model {
         }
         base.pyramid_into(&mut out.pyramid, &mass.cg_m, &load)?;
         if from.is_none() || *polygon_from != from {
-            out.polygon = *base.polygon();
+            out.polygon.assign(base.polygon());
             *polygon_from = from;
         }
         let pyramid = &out.pyramid;
@@ -1024,6 +1019,47 @@ pub(crate) mod tests {
             }
         }
         assert_eq!(phases, [true, true]);
+    }
+
+    #[test]
+    fn a_lifted_tyre_leaves_the_polygon_of_the_other_three() {
+        // Locked axle, tilted: one tyre lifts before the machine tips. The support is then
+        // the triangle of the other three, whatever the previous cycle's support was.
+        let mut mon = monitor(AxleMode::Locked);
+        let level = Sample::at_rest(0, Attitude::default(), -0.17, 0.0, 0.0);
+        let four = mon.step(&level).unwrap();
+        assert_eq!(
+            four.polygon.ids(),
+            mon.geometry().four_wheel_polygon(0.0).ids()
+        );
+        assert_eq!(four.pyramid.faces().len(), 4);
+        let mut lifted_seen = 0;
+        for k in 1..80 {
+            // Tilted about a diagonal: the diagonal tyre pair shares the load last.
+            let att = Attitude::from_platform((k as f64 * 0.5).to_radians(), 0.9);
+            let a = mon.step(&Sample::at_rest(k, att, -0.17, 0.0, 0.0)).unwrap();
+            let lifted: Vec<_> = (0..4).filter(|j| a.reactions.lifted[*j]).collect();
+            let want = match lifted.as_slice() {
+                [j] => {
+                    lifted_seen += 1;
+                    mon.geometry()
+                        .four_wheel_polygon(0.0)
+                        .retain(|id| id != WHEELS[*j])
+                        .unwrap()
+                }
+                _ => mon.geometry().four_wheel_polygon(0.0),
+            };
+            assert_eq!(a.polygon, want, "roll {k}·0.5°");
+            assert_eq!(a.pyramid.faces().len(), want.len());
+            let direct = Pyramid::new(&want, &a.mass.cg_m, &a.load).unwrap();
+            assert_eq!(a.pyramid, direct);
+        }
+        assert!(lifted_seen > 5, "{lifted_seen}");
+        // Back to level: four tyres again.
+        let a = mon
+            .step(&Sample::at_rest(100, Attitude::default(), -0.17, 0.0, 0.0))
+            .unwrap();
+        assert_eq!(a.polygon, four.polygon);
     }
 
     #[test]

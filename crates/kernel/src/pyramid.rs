@@ -237,8 +237,6 @@ impl PyramidBase {
         }
         let inv_f = 1.0 / f_norm;
         let len = self.polygon.len();
-        out.critical = 0;
-        out.by_side = [MAX_CONTACTS; 4];
         // Geometry of every face first, then the angles: the faces' transcendental
         // functions are independent of each other and overlap in the processor.
         let mut args = [(0.0, 0.0, 0.0); MAX_CONTACTS];

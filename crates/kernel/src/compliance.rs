@@ -299,13 +299,7 @@ mod tests {
 
     #[test]
     fn the_answer_is_the_admissible_set_whenever_there_is_one() {
-        let mut x: u64 = 0x2545_F491_4F6C_DD1D;
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::xorshift::uniform(0x2545_F491_4F6C_DD1D);
         let (mut found, mut tipped) = (0, 0);
         for _ in 0..20_000 {
             // Up to 4 mm under one tyre, sometimes two; the load anywhere near the rectangle.

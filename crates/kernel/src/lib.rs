@@ -22,6 +22,8 @@ mod rear_axle;
 mod tilt;
 mod transfer;
 mod trig;
+#[cfg(test)]
+mod xorshift;
 
 pub use cg::{cg_from_dual_weighing, BoomModel, MassModel, MassState, TiltedWeighing, WheelLoads};
 pub use compliance::TyreContacts;

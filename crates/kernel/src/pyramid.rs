@@ -450,13 +450,7 @@ mod tests {
                 .retain(|id| id != crate::ContactId::RearRight)
                 .unwrap(),
         ];
-        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::xorshift::uniform(0x9E37_79B9_7F4A_7C15);
         let mut checked = 0;
         for polygon in &polygons {
             let base = PyramidBase::new(polygon);

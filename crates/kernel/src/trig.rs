@@ -146,17 +146,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A deterministic spread of values (xorshift), no rand dependency.
-    fn spread(seed: u64, n: usize, lo: f64, hi: f64) -> impl Iterator<Item = f64> {
-        let mut x: u64 = seed;
-        (0..n).map(move |_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            lo + (hi - lo) * ((x >> 11) as f64 / (1u64 << 53) as f64)
-        })
-    }
+    use crate::xorshift::spread;
 
     #[test]
     fn atan2_matches_libm_in_every_octant() {

@@ -377,21 +377,20 @@ impl Bases {
     fn new(g: &Geometry, tyres: &Tyres) -> Bases {
         let stop = g.axle_stop_rad;
         let angles = [0.0, stop, -stop];
-        let four_wheel = angles.map(|a| {
-            let full = g.four_wheel_polygon(a);
-            core::array::from_fn(|j| {
-                let kept = WHEELS
-                    .get(j)
-                    .and_then(|lifted| full.retain(|id| id != *lifted));
-                PyramidBase::new(&kept.unwrap_or(full))
-            })
-        });
         Bases {
             free_pivot: PyramidBase::new(&g.free_pivot_triangle()),
-            four_wheel,
+            four_wheel: angles.map(|a| core::array::from_fn(|j| Bases::four_wheel_base(g, a, j))),
             ground: angles.map(|a| TyreGround::new(g, tyres, a)),
             stop_rad: stop,
         }
+    }
+
+    /// The pyramid base of the four tyres at `axle_angle_rad`, without tyre `lifted`
+    /// ([`WHEELS`] order; [`ALL_FOUR`] keeps all four).
+    fn four_wheel_base(g: &Geometry, axle_angle_rad: f64, lifted: usize) -> PyramidBase {
+        let full = g.four_wheel_polygon(axle_angle_rad);
+        let kept = full.retain(|id| WHEELS.get(lifted) != Some(&id));
+        PyramidBase::new(&kept.unwrap_or(full))
     }
 
     /// Which of the prepared four-wheel supports an axle angle is, if any.
@@ -741,11 +740,7 @@ impl Model {
                         from = Some(1 + 5 * k + subset);
                         &self.bases.four_wheel[k][subset]
                     }
-                    None => {
-                        let full = g.four_wheel_polygon(axle_angle_rad);
-                        let kept = full.retain(|id| WHEELS.get(subset) != Some(&id));
-                        built.insert(PyramidBase::new(&kept.unwrap_or(full)))
-                    }
+                    None => built.insert(Bases::four_wheel_base(g, axle_angle_rad, subset)),
                 }
             }
         };

@@ -41,3 +41,32 @@ fn forward_limit_of_a_laden_reach_lifts_the_rear() {
     let t = f(&v["tilt_deg"]);
     assert!(t > 8.0 && t < 11.0, "{t}");
 }
+
+/// The contract: `tilt-limit` prints the JSON object, with or without `--json`
+/// (the same object both ways); `--text` gives one human-readable line instead.
+#[test]
+fn prints_the_json_object_by_default_and_a_line_with_text() {
+    let base = [
+        "tilt-limit",
+        "--machine",
+        &reference(),
+        "--cg",
+        "0.7632,-0.0617,0.7036",
+        "--mass",
+        "2700",
+        "--heading",
+        "109.74",
+    ];
+    let plain = json(&base);
+    let with_flag = json(&[&base[..], &["--json"]].concat());
+    assert_eq!(plain, with_flag);
+    assert_eq!(plain["lifting"], "fl");
+    // Free pivot, platform model: the README's 26.58° (FL).
+    assert!((f(&plain["tilt_deg"]) - 26.58).abs() < 0.01, "{plain}");
+    let out = telestab(&[&base[..], &["--text"]].concat());
+    assert!(out.status.success());
+    let line = String::from_utf8_lossy(&out.stdout);
+    assert!(line.starts_with("first lift-off at 26.58° (fl)"), "{line}");
+    let both = telestab(&[&base[..], &["--json", "--text"]].concat());
+    assert_eq!(both.status.code(), Some(2));
+}

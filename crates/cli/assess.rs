@@ -146,9 +146,13 @@ pub struct TiltLimitArgs {
     /// Heading β about the platform normal, degrees.
     #[arg(long, value_parser = parse_finite, allow_hyphen_values = true)]
     pub heading: f64,
-    /// Print one JSON object.
-    #[arg(long)]
+    /// Print one JSON object (the default: the contract is that `tilt-limit` prints
+    /// it; the flag is kept for symmetry with `assess --json`).
+    #[arg(long, conflicts_with = "text")]
     pub json: bool,
+    /// Print one human-readable line instead of the JSON object.
+    #[arg(long)]
+    pub text: bool,
 }
 
 /// A resolved configuration: the monitor, the mass state and the inputs that made it.
@@ -453,7 +457,7 @@ pub fn run_tilt_limit(args: &TiltLimitArgs, out: &mut dyn std::io::Write) -> Res
         ),
         None => (Value::Null, Value::Null, Value::Null),
     };
-    let text = if args.json {
+    let text = if !args.text {
         json!({
             "tilt_deg": tilt,
             "lifting": lifting,

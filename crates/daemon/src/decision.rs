@@ -401,6 +401,21 @@ impl DecisionEngine {
                     critical_margin = m.plane_angle_rad;
                 }
             }
+            // No non-negative set of reactions balances the load: the kernel says the machine
+            // tips, whatever the margins say (with a free pivot and a longitudinal load
+            // component a front tyre unloads slightly before the force crosses its face, see
+            // the README's conventions). Red on the critical side at once.
+            if !a.reactions.equilibrium {
+                if let Some(side) = critical {
+                    let st = &mut self.sides[side.index()];
+                    if st.level != AlarmLevel::Red {
+                        st.level = AlarmLevel::Red;
+                        st.since_ns = now_ns;
+                    }
+                    side_levels[side.index()] = AlarmLevel::Red;
+                    ttl_critical = 0.0;
+                }
+            }
         }
 
         let mut level = side_levels
@@ -555,6 +570,36 @@ mod tests {
                 ..
             }
         )));
+    }
+
+    /// Free pivot, platform model, ISO lateral heading: FL unloads at 26.58° while the right
+    /// face's plane angle is still ≈ +1.4° (the face crosses at 27.98°). With thresholds
+    /// below that margin the tipping reactions alone must give red.
+    #[test]
+    fn no_equilibrium_is_red_on_the_critical_side_whatever_the_margin() {
+        let t = Thresholds {
+            yellow: 0.02,
+            red: 0.01,
+            hysteresis: 0.0,
+            horizon_yellow_s: 0.0,
+            horizon_red_s: 0.0,
+            ..Thresholds::default()
+        };
+        let mut ev = |_| {};
+        let before = assessment(26.5, 0);
+        assert!(before.reactions.equilibrium);
+        let d = DecisionEngine::new(t).decide(0, Some(&before), Faults::default(), None, &mut ev);
+        assert_eq!(d.level, AlarmLevel::Green);
+        let after = assessment(26.7, 0);
+        let right = after.side(Side::Right);
+        assert!(!after.reactions.equilibrium && after.reactions.normal_n[1] < 0.0);
+        assert!(right.normalised > t.yellow, "{}", right.normalised);
+        assert!(right.plane_angle_rad.to_degrees() > 1.0);
+        let d = DecisionEngine::new(t).decide(0, Some(&after), Faults::default(), None, &mut ev);
+        assert_eq!(d.level, AlarmLevel::Red);
+        assert_eq!(d.critical, Some(Side::Right));
+        assert_eq!(d.cutoffs, aggravating(Side::Right));
+        assert_eq!(d.time_to_limit_s, 0.0);
     }
 
     #[test]

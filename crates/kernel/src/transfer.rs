@@ -136,6 +136,12 @@ fn platform_rhs(g: &Point3<f64>, load: &Load) -> Vector3<f64> {
     )
 }
 
+/// The force presses the machine onto its support: `F_z < −10⁻⁹·max(|F|, 1 N)` (without a
+/// square root; false for a NaN).
+fn presses_down(f: &Vector3<f64>) -> bool {
+    f.z < 0.0 && f.z * f.z > 1e-18 * f.norm_squared().max(1.0)
+}
+
 fn finish(normal_n: [f64; 4], rear_resultant_y_m: f64, equilibrium: bool) -> Reactions {
     let mut lifted = [false; 4];
     for j in 0..4 {
@@ -204,6 +210,9 @@ fn ground_frame(pts: &[Point3<f64>; 4]) -> (Rotation3<f64>, Point3<f64>) {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TyreGround {
     ground_from_machine: Rotation3<f64>,
+    /// `ground_from_machine` is exactly the identity (level contacts, the usual locked axle):
+    /// the load needs no rotating.
+    level: bool,
     /// The ground frame's origin, machine frame.
     origin: Point3<f64>,
     /// The tyres on that ground, [`WHEELS`] order.
@@ -227,6 +236,7 @@ impl TyreGround {
         }
         TyreGround {
             ground_from_machine,
+            level: ground_from_machine == Rotation3::identity(),
             origin,
             contacts: TyreContacts::new(coords, gaps, tyres.vertical_stiffness_n_per_m),
             rear_y: (rr.y, rl.y),
@@ -245,12 +255,16 @@ pub fn four_wheel_reactions(
         return Err(KernelError::Singular);
     }
     let r = &ground.ground_from_machine;
-    let g = Point3::from(r * (cg_m - ground.origin));
-    let load_g = Load {
-        force_n: r * load.force_n,
-        moment_nm: r * load.moment_nm,
+    let (g, load_g) = if ground.level {
+        (Point3::from(cg_m - ground.origin), *load)
+    } else {
+        let load_g = Load {
+            force_n: r * load.force_n,
+            moment_nm: r * load.moment_nm,
+        };
+        (Point3::from(r * (cg_m - ground.origin)), load_g)
     };
-    if !(load_g.force_n.z < -1e-9 * load_g.force_n.norm().max(1.0)) {
+    if !presses_down(&load_g.force_n) {
         return Err(KernelError::NoDownforce);
     }
     let (n, eq) = ground.contacts.reactions(&platform_rhs(&g, &load_g))?;
@@ -280,7 +294,7 @@ pub fn reactions(
     match (support, model) {
         (Support::FreePivot, ReactionModel::Platform) => {
             let f = &load.force_n;
-            if !(f.z < -1e-9 * f.norm().max(1.0)) {
+            if !presses_down(f) {
                 return Err(KernelError::NoDownforce);
             }
             let p = geometry.pivot();
@@ -298,7 +312,7 @@ pub fn reactions(
             let g = r * cg_m;
             let f = r * load.force_n;
             let m = r * load.moment_nm;
-            if !(f.z < -1e-9 * f.norm().max(1.0)) {
+            if !presses_down(&f) {
                 return Err(KernelError::NoDownforce);
             }
             let q = [r * geometry.fr(), r * geometry.fl(), r * geometry.pivot()];
@@ -326,7 +340,7 @@ pub fn reactions(
             let g = r * cg_m;
             let f = r * load.force_n;
             let m = r * load.moment_nm;
-            if !(f.z < -1e-9 * f.norm().max(1.0)) {
+            if !presses_down(&f) {
                 return Err(KernelError::NoDownforce);
             }
             let (rr, rl) = geometry.rear_contacts_rotated(axle_angle_rad);
@@ -353,7 +367,7 @@ pub fn reactions_on_ground(
     cg_ground_m: &Point3<f64>,
     load_ground: &Load,
 ) -> Result<Reactions, KernelError> {
-    if !(load_ground.force_n.z < -1e-9 * load_ground.force_n.norm().max(1.0)) {
+    if !presses_down(&load_ground.force_n) {
         return Err(KernelError::NoDownforce);
     }
     let mut coords = [(0.0, 0.0); 4];
@@ -456,6 +470,27 @@ mod tests {
             epsilon = 1e-6
         );
         assert_relative_eq!(paper.rear_axle_n, w * (1.0 - EP1[0] / 1.75), epsilon = 1e-6);
+    }
+
+    /// A level prepared ground skips rotating the load; the answer is the rotated one's.
+    #[test]
+    fn level_ground_needs_no_rotation_and_gives_the_same_reactions() {
+        let g = Geometry::reference();
+        let level = TyreGround::new(&g, &Tyres::default(), 0.0);
+        assert!(level.level);
+        assert!(!TyreGround::new(&g, &Tyres::default(), g.axle_stop_rad).level);
+        let rotated = TyreGround {
+            level: false,
+            ..level
+        };
+        for (tilt, heading, ax) in [(0.0, 0.0, 0.0), (0.3, 1.9, -2.0), (0.45, 4.0, 1.5)] {
+            let (mut load, _) = gravity_load(2700.0, tilt, heading);
+            load.force_n.x -= 2700.0 * ax;
+            load.moment_nm = Vector3::new(150.0, -80.0, 30.0);
+            let a = four_wheel_reactions(&level, &cg(), &load).unwrap();
+            let b = four_wheel_reactions(&rotated, &cg(), &load).unwrap();
+            assert_eq!(a, b);
+        }
     }
 
     #[test]

@@ -186,9 +186,32 @@ fn bad_arguments_and_files_fail_with_one_line_and_exit_2() {
             "--extension",
             "9",
         ],
+        // A CG at or below the ground, for both commands (tilt-limit could compute a
+        // number from it).
+        vec![
+            "assess",
+            "--machine",
+            "machines/reference.toml",
+            "--cg",
+            "0.7,0,-0.2",
+            "--mass",
+            "2700",
+        ],
+        vec![
+            "tilt-limit",
+            "--machine",
+            "machines/reference.toml",
+            "--cg",
+            "0.7,0,0",
+            "--mass",
+            "2700",
+            "--heading",
+            "10",
+        ],
     ] {
         let out = telestab(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
-        assert!(!out.stderr.is_empty());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
     }
 }

@@ -230,6 +230,14 @@ pub fn resolve(c: &ConfigArgs) -> Result<Resolved, String> {
             ))
         }
     };
+    // The machine frame's origin is on the ground: a CG at or below it is a wrong input,
+    // whatever a reaction or a limit could still be computed from it.
+    if !(state.cg_m.z > 0.0) {
+        return Err(format!(
+            "the CG is {} m above the ground (z, machine frame): it must be above it",
+            state.cg_m.z
+        ));
+    }
     let monitor = match file.machine() {
         Ok(machine) => Monitor::new(
             machine,

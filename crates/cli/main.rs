@@ -3,6 +3,7 @@
 use std::io::Write;
 use std::process::ExitCode;
 
+use clap::error::ErrorKind;
 use clap::{Parser, Subcommand};
 use telestab::assess::{self, AssessArgs, TiltLimitArgs};
 use telestab::calibrate::{self, CalibrateArgs};
@@ -45,6 +46,17 @@ fn run(cli: Cli) -> Result<(), String> {
     result
 }
 
+/// A command-line error as one line: clap's message without its usage and help hints.
+fn one_line(e: &clap::Error) -> String {
+    let text = e.to_string();
+    let body: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.is_empty())
+        .collect();
+    body.join(" ").trim_start_matches("error: ").to_string()
+}
+
 fn main() -> ExitCode {
     // One line per event on stderr, journald-friendly (no colour when not a terminal).
     tracing_subscriber::fmt()
@@ -55,7 +67,19 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .init();
-    match run(Cli::parse()) {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => match e.kind() {
+            ErrorKind::DisplayHelp
+            | ErrorKind::DisplayVersion
+            | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => e.exit(),
+            _ => {
+                eprintln!("telestab: {}", one_line(&e));
+                return ExitCode::from(2);
+            }
+        },
+    };
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("telestab: {e}");

@@ -232,7 +232,7 @@ pub fn resolve(c: &ConfigArgs) -> Result<Resolved, String> {
     };
     // The machine frame's origin is on the ground: a CG at or below it is a wrong input,
     // whatever a reaction or a limit could still be computed from it.
-    if !(state.cg_m.z > 0.0) {
+    if state.cg_m.z <= 0.0 || !state.cg_m.z.is_finite() {
         return Err(format!(
             "the CG is {} m above the ground (z, machine frame): it must be above it",
             state.cg_m.z

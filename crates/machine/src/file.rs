@@ -223,8 +223,15 @@ fn syntax_error(text: &str, path: &Path, e: &toml::de::Error) -> MachineError {
 }
 
 /// Shortest decimal that round-trips, as the user would have written it.
+/// A number for a message: as written for everyday magnitudes, in exponent form for huge or
+/// tiny ones (`1e300`, not three hundred digits).
 fn show(v: f64) -> String {
-    format!("{v}")
+    let a = v.abs();
+    if a != 0.0 && a.is_finite() && !(1e-6..1e15).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 /// Conversion context: the text (for line numbers) and the path (for messages).
@@ -579,6 +586,12 @@ cutoff_n = 2600
         assert!(message(&text).contains("[boom] max_angle_deg = -20 must be above min_angle_deg"));
         let text = full().replace("gain = 0.47", "gain = 0");
         assert!(message(&text).contains("[load_cell] gain = 0 is outside [0.0001, 10]"));
+        let huge = GEOMETRY_ONLY.replace("track_m = 1.256", "track_m = 1e300");
+        assert!(
+            message(&huge).contains("[geometry] track_m = 1e300 is outside [0.3, 5]"),
+            "{}",
+            message(&huge)
+        );
     }
 
     #[test]

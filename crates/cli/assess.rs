@@ -234,7 +234,7 @@ pub fn resolve(c: &ConfigArgs) -> Result<Resolved, String> {
     // whatever a reaction or a limit could still be computed from it.
     if state.cg_m.z <= 0.0 || !state.cg_m.z.is_finite() {
         return Err(format!(
-            "the CG is {} m above the ground (z, machine frame): it must be above it",
+            "the CG is at z = {} m (machine frame), at or below the ground: it must be above it",
             state.cg_m.z
         ));
     }

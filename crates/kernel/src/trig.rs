@@ -71,17 +71,27 @@ const ASIN: [f64; 12] = [
     0.028_169_218_060_881_414,
 ];
 
-/// `Σ c[i]·zⁱ`, as two Horner chains in z² (even and odd terms) that run in parallel.
+/// `Σ c[i]·zⁱ` by Estrin's scheme: neighbouring terms paired, `c[2j] + c[2j+1]·z`, then the
+/// pairs paired with `z²`, then with `z⁴`…: about log₂ N dependent multiply-adds instead of
+/// N/2 for two Horner chains, so a polynomial on a step's critical path finishes sooner.
 #[inline(always)]
 fn poly<const N: usize>(z: f64, c: &[f64; N]) -> f64 {
-    let z2 = z * z;
-    let horner = |mut terms: core::iter::Rev<core::iter::StepBy<core::slice::Iter<'_, f64>>>| {
-        let top = terms.next().copied().unwrap_or(0.0);
-        terms.fold(top, |acc, ci| acc * z2 + ci)
-    };
-    let even = horner(c.iter().step_by(2).rev());
-    let odd = horner(c[1..].iter().step_by(2).rev());
-    even + z * odd
+    let mut t = *c;
+    let mut n = N;
+    let mut x = z;
+    while n > 1 {
+        let half = n.div_ceil(2);
+        for j in 0..half {
+            t[j] = if 2 * j + 1 < n {
+                t[2 * j] + t[2 * j + 1] * x
+            } else {
+                t[2 * j]
+            };
+        }
+        n = half;
+        x *= x;
+    }
+    t[0]
 }
 
 /// Four-quadrant arctangent of `y/x`, rad, in `[−π, π]`, with libm's signs of zero.

@@ -2,7 +2,8 @@
 //! polygon, and two margins per face.
 //!
 //! * **Plane angle** (Tables 3 and 4): the angle between the resultant force and the face
-//!   plane, `θ = asin(s·(F·n)/(|F||n|))`, positive while the force points into the pyramid
+//!   plane, `θ = asin(s·(F·n)/(|F||n|)) = atan2(s·F·n, |n × F|)` (computed in the second
+//!   form, accurate near ±90° too), positive while the force points into the pyramid
 //!   (`s` orients `n` towards the polygon's interior). Geometrically: the smallest rotation of
 //!   the force, about any axis, that puts it in the face. It ignores the moment.
 //! * **Force angle** (Papadopoulos & Rey, eqs 12–16 corrected): in the plane normal to the
@@ -101,18 +102,19 @@ impl EdgeAxis {
         inward: Vector3::new(0.0, 0.0, 0.0),
     };
 
-    /// The face through the apex `g` under `load` (`inv_f` = 1/|F|).
+    /// The face through the apex `g` under `load`.
     ///
     /// With `l` the vector from G to the edge line, `â` the axis and `ŵ` the face normal
     /// oriented into the pyramid, `(l̂, â, ŵ)` are orthonormal and `ŵ = ±l̂ × â`, so in the
     /// plane normal to the edge the effective force is `F* = (F·l̂)·l̂ + (F·ŵ + c·(M·â)/|l|)·ŵ`
     /// with `c = (l̂ × â)·ŵ = ±1`, and the force angle is the signed angle from `l̂` to `F*`.
-    /// `|n| = |along|·|l|` gives the lever without a second square root.
+    /// `|n| = |along|·|l|` gives the lever.
     ///
     /// The two angles are left at zero; what they are computed from is returned with the
-    /// face: `plane_angle = asin(sin_plane)`, `force_angle = atan2(y, x)` (see
+    /// face: `plane_angle = atan2(F·n, |n × F|)` (n oriented inwards: the angle between F and
+    /// the plane, as accurate near ±90° as near 0), `force_angle = atan2(y, x)` (see
     /// [`PyramidBase::pyramid_into`]).
-    fn face(&self, g: &Point3<f64>, load: &Load, inv_f: f64) -> Result<FaceGeometry, KernelError> {
+    fn face(&self, g: &Point3<f64>, load: &Load) -> Result<FaceGeometry, KernelError> {
         let f = &load.force_n;
         let pg = self.first - g;
         let n = pg.cross(&self.along);
@@ -142,7 +144,8 @@ impl EdgeAxis {
                 lever_m: n_norm * self.inv_len,
                 axis: *a,
             },
-            sin_plane: f_w_n / n_norm * inv_f,
+            plane_y: f_w_n,
+            plane_x: n.cross(f).norm(),
             // Both force-angle components carry the factor 1/|n|, which atan2 does not
             // need. `+ 0.0` turns −0 into +0: a force exactly on l counts as stable.
             y: f_w_n + couple_n + 0.0,
@@ -154,7 +157,8 @@ impl EdgeAxis {
 /// A face before its angles, and their arguments.
 struct FaceGeometry {
     face: Face,
-    sin_plane: f64,
+    plane_y: f64,
+    plane_x: f64,
     y: f64,
     x: f64,
 }
@@ -235,19 +239,17 @@ impl PyramidBase {
         if !(height > 0.0) {
             return Err(KernelError::CgBelowSupport);
         }
-        let inv_f = 1.0 / f_norm;
         let len = self.polygon.len();
         // Geometry of every face first, then the angles: the faces' transcendental
         // functions are independent of each other and overlap in the processor.
-        let mut args = [(0.0, 0.0, 0.0); MAX_CONTACTS];
+        let mut args = [([0.0; 2], [0.0; 2]); MAX_CONTACTS];
         for (i, edge) in self.edges.iter().enumerate().take(len) {
-            let fg = edge.face(cg_m, load, inv_f)?;
+            let fg = edge.face(cg_m, load)?;
             out.faces[i] = fg.face;
-            args[i] = (fg.sin_plane, fg.y, fg.x);
+            args[i] = ([fg.plane_y, fg.y], [fg.plane_x, fg.x]);
         }
-        for (face, &(sin_plane, y, x)) in out.faces[..len].iter_mut().zip(&args[..len]) {
-            face.plane_angle_rad = trig::asin(sin_plane.clamp(-1.0, 1.0));
-            face.force_angle_rad = trig::atan2(y, x);
+        for (face, &(y, x)) in out.faces[..len].iter_mut().zip(&args[..len]) {
+            [face.plane_angle_rad, face.force_angle_rad] = trig::atan2_pair(y, x);
         }
         out.critical = 0;
         out.by_side = [MAX_CONTACTS; 4];
@@ -408,6 +410,36 @@ mod tests {
             0.0,
             epsilon = 1e-9
         );
+    }
+
+    /// A force within ε of a face's normal: the plane angle is π/2 − ε to rounding. (Its
+    /// sine is 1 − ε²/2, so an arcsine would get ε only to √(2·ulp) ≈ 2e-8.)
+    #[test]
+    fn plane_angle_is_exact_next_to_the_normal() {
+        let g = Geometry::reference();
+        let cg = Point3::new(0.7632, -0.0617, 0.7036);
+        let base = PyramidBase::new(&g.free_pivot_triangle());
+        let front = base.pyramid(&cg, &Load::gravity(1.0, &Vector3::new(0.0, 0.0, -1.0)));
+        let face = *front.unwrap().side(Side::Front).unwrap();
+        // The inward unit normal, and a unit vector in the face.
+        let n = Vector3::new(face.plane[0], face.plane[1], face.plane[2]);
+        let inward = if n.dot(&(g.free_pivot_triangle().centroid() - cg)) > 0.0 {
+            n.normalize()
+        } else {
+            -n.normalize()
+        };
+        let along = inward.cross(&face.axis).normalize();
+        for eps in [1e-3, 1e-7, 1e-10] {
+            let f = (inward * libm::cos(eps) + along * libm::sin(eps)) * 20_000.0;
+            let load = Load {
+                force_n: f,
+                moment_nm: Vector3::zeros(),
+            };
+            let p = base.pyramid(&cg, &load).unwrap();
+            let got = p.side(Side::Front).unwrap().plane_angle_rad;
+            let want = core::f64::consts::FRAC_PI_2 - eps;
+            assert!((got - want).abs() < 1e-15, "ε {eps}: {got} vs {want}");
+        }
     }
 
     /// One face built from its definition, with libm and no shortcuts: the plane through G

@@ -1,18 +1,21 @@
-//! Trigonometry for the per-cycle path: `atan2`, `asin`, and `sin`/`cos` of angles within
-//! ±π/2, as short polynomials.
+//! Trigonometry for the per-cycle path: `atan2` (also two at once, [`atan2_pair`]) and
+//! `sin`/`cos` of angles within ±π/2, as short polynomials.
 //!
 //! libm's versions are correct to an ulp everywhere, and spend most of their time on range
 //! reduction and special cases a cycle never meets (a `Monitor::step` calls about eight of
-//! them). These are within two units in the last place of libm on their domain (tests below) and hand everything
+//! them). These are within two units in the last place of libm on their domain (tests
+//! below) and hand everything
 //! else — zeros on both axes, infinities, NaN, angles past ±π/2 — to libm, so every input
 //! still gets libm's answer to within rounding.
 //!
 //! The coefficients are Chebyshev fits (mpmath `chebyfit`, 50 digits) in `z = x²`:
 //! `atan(u) = u·P(u²)` on `|u| ≤ tan(π/8)`, `sin(x) = x·S(x²)` and `cos(x) = C(x²)` on
-//! `|x| ≤ π/2`, `asin(x) = x + x³·A(x²)` on `|x| ≤ 1/2`; the fit errors (3e-17, 2e-19,
-//! 6e-21, 6e-17 relative) are below f64 rounding.
+//! `|x| ≤ π/2`; the fit errors (3e-17, 2e-19, 6e-21 relative) are below f64 rounding.
 
 use core::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+use core::ops::{Add, Mul};
+
+use wide::f64x2;
 
 /// tan(π/8) = √2 − 1: above it, `atan(t) = π/4 + atan((t − 1)/(t + 1))`.
 const TAN_FRAC_PI_8: f64 = 0.414_213_562_373_095_03;
@@ -56,27 +59,31 @@ const COS: [f64; 10] = [
     -1.511_982_783_421_799_5e-16,
 ];
 
-const ASIN: [f64; 12] = [
-    0.166_666_666_666_666_5,
-    0.075_000_000_000_207_64,
-    0.044_642_857_103_423_646,
-    0.030_381_947_367_098_48,
-    0.022_372_047_631_744_51,
-    0.017_355_259_955_786_323,
-    0.013_929_652_902_326_633,
-    0.011_875_494_382_636_922,
-    0.007_802_949_477_353_317_5,
-    0.016_035_514_349_148_82,
-    -0.010_749_050_339_697_808,
-    0.028_169_218_060_881_414,
-];
+/// A value the polynomials evaluate on: one `f64`, or two in the lanes of an [`f64x2`].
+trait Lanes: Copy + Add<Output = Self> + Mul<Output = Self> {
+    fn splat(c: f64) -> Self;
+}
+
+impl Lanes for f64 {
+    #[inline(always)]
+    fn splat(c: f64) -> f64 {
+        c
+    }
+}
+
+impl Lanes for f64x2 {
+    #[inline(always)]
+    fn splat(c: f64) -> f64x2 {
+        f64x2::splat(c)
+    }
+}
 
 /// `Σ c[i]·zⁱ` by Estrin's scheme: neighbouring terms paired, `c[2j] + c[2j+1]·z`, then the
 /// pairs paired with `z²`, then with `z⁴`…: about log₂ N dependent multiply-adds instead of
 /// N/2 for two Horner chains, so a polynomial on a step's critical path finishes sooner.
 #[inline(always)]
-fn poly<const N: usize>(z: f64, c: &[f64; N]) -> f64 {
-    let mut t = *c;
+fn poly<T: Lanes, const N: usize>(z: T, c: &[f64; N]) -> T {
+    let mut t = c.map(T::splat);
     let mut n = N;
     let mut x = z;
     while n > 1 {
@@ -89,7 +96,7 @@ fn poly<const N: usize>(z: f64, c: &[f64; N]) -> f64 {
             };
         }
         n = half;
-        x *= x;
+        x = x * x;
     }
     t[0]
 }
@@ -126,21 +133,29 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     r.copysign(y)
 }
 
-/// Arcsine, rad, for `x` in `[−1, 1]` (NaN outside, as libm).
+/// [`atan2`] of two pairs at once, `[atan2(y[0], x[0]), atan2(y[1], x[1])]`, in the two
+/// lanes of one vector (SSE2 on x86-64, NEON on AArch64, plain `f64`s elsewhere): the same
+/// operations as [`atan2`] with its branches as lane masks, so the same results, for about
+/// the price of one.
 #[inline]
-pub fn asin(x: f64) -> f64 {
-    let a = x.abs();
-    if a <= 0.5 {
-        let z = x * x;
-        x + x * z * poly(z, &ASIN)
-    } else if a <= 1.0 {
-        // asin(a) = π/2 − 2·asin(w), w = √((1 − a)/2) ≤ 1/2 (1 − a is exact here).
-        let z = 0.5 * (1.0 - a);
-        let w = libm::sqrt(z);
-        (FRAC_PI_2 - 2.0 * (w + w * z * poly(z, &ASIN))).copysign(x)
-    } else {
-        libm::asin(x)
+pub fn atan2_pair(y: [f64; 2], x: [f64; 2]) -> [f64; 2] {
+    let (yv, xv) = (f64x2::new(y), f64x2::new(x));
+    let sign = f64x2::splat(-0.0);
+    let (ax, ay) = (xv.abs(), yv.abs());
+    let swap = ay.simd_gt(ax);
+    let (num, den) = (swap.select(ax, ay), swap.select(ay, ax));
+    let reduce = num.simd_gt(f64x2::splat(TAN_FRAC_PI_8) * den);
+    let u = (num - (reduce & den)) / (den + (reduce & num));
+    if (u.is_nan() | den.simd_gt(f64x2::splat(1e300))).any() {
+        return [atan2(y[0], x[0]), atan2(y[1], x[1])];
     }
+    let mut r = u * poly(u * u, &ATAN);
+    r += reduce & f64x2::splat(FRAC_PI_4);
+    // π/2 − r where swapped, π − r where x < 0: flip the sign bit, add the constant.
+    r = (r ^ (swap & sign)) + (swap & f64x2::splat(FRAC_PI_2));
+    let left = xv.is_sign_negative();
+    r = (r ^ (left & sign)) + (left & f64x2::splat(PI));
+    ((r & !sign) | (yv & sign)).to_array()
 }
 
 /// `(sin x, cos x)`.
@@ -229,31 +244,39 @@ mod tests {
     }
 
     #[test]
-    fn asin_matches_libm() {
-        let mut worst: f64 = 0.0;
-        let edges = [
-            0.0,
-            -0.0,
-            1e-300,
-            1e-8,
-            0.5,
-            -0.5,
-            0.5 + 1e-16,
-            0.5 - 1e-16,
-            0.9,
-            0.975,
-        ];
-        let ends = [1.0 - 1e-16, 1.0, -1.0];
-        for x in spread(11, 200_000, -1.0, 1.0).chain(edges).chain(ends) {
-            let b = libm::asin(x);
-            let err = (asin(x) - b).abs() / b.abs().max(f64::MIN_POSITIVE);
-            worst = worst.max(err);
+    fn atan2_pair_is_atan2_in_each_lane() {
+        let inf = f64::INFINITY;
+        let ys = spread(0x2545_F491_4F6C_DD1D, 100_000, -3.0, 3.0).collect::<Vec<_>>();
+        let xs = spread(0x9E37_79B9_7F4A_7C15, 100_000, -3.0, 3.0).collect::<Vec<_>>();
+        for k in 0..xs.len() - 1 {
+            let (y, x) = ([ys[k], ys[k + 1]], [xs[k], xs[k + 1]]);
+            let got = atan2_pair(y, x);
+            for l in 0..2 {
+                assert_eq!(
+                    got[l].to_bits(),
+                    atan2(y[l], x[l]).to_bits(),
+                    "lane {l}: {y:?} {x:?}"
+                );
+            }
         }
-        // Two units in the last place, relative.
-        assert!(worst <= 4.5e-16, "max relative error {worst:e}");
-        assert_eq!(asin(-0.0).to_bits(), (-0.0f64).to_bits());
-        assert_eq!(asin(1.0), core::f64::consts::FRAC_PI_2);
-        assert!(asin(1.0 + 1e-15).is_nan() && asin(f64::NAN).is_nan() && asin(-2.0).is_nan());
+        // Special values in either lane (the pair then takes the scalar path for both).
+        let odd = [
+            (0.0, -0.0),
+            (-0.0, -2.0),
+            (3.0, -0.0),
+            (inf, -inf),
+            (1.7e308, 1e308),
+        ];
+        for (y, x) in odd {
+            for (a, b) in [([y, 0.3], [x, -0.7]), ([-0.3, y], [0.7, x])] {
+                let got = atan2_pair(a, b);
+                for l in 0..2 {
+                    assert_eq!(got[l].to_bits(), atan2(a[l], b[l]).to_bits(), "{a:?} {b:?}");
+                }
+            }
+        }
+        let nan = atan2_pair([f64::NAN, 1.0], [1.0, 1.0]);
+        assert!(nan[0].is_nan() && nan[1] == core::f64::consts::FRAC_PI_4);
     }
 
     #[test]

@@ -28,7 +28,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use crate::trig::sin_cos;
+use crate::trig::{sin_cos, sin_cos_pair};
 
 /// Gravitational acceleration used throughout (the paper's value), m/s².
 pub const GRAVITY_MPS2: f64 = 9.81;
@@ -88,8 +88,7 @@ impl Attitude {
 
     /// Unit vector of gravity ("down") in the machine frame.
     pub fn down_in_machine(&self) -> Vector3<f64> {
-        let (sp, cp) = sin_cos(self.pitch_rad);
-        let (sr, cr) = sin_cos(self.roll_rad);
+        let ([sp, sr], [cp, cr]) = sin_cos_pair([self.pitch_rad, self.roll_rad]);
         Vector3::new(sp, -sr * cp, -cr * cp)
     }
 

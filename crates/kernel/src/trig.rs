@@ -1,5 +1,6 @@
-//! Trigonometry for the per-cycle path: `atan2` (also two at once, [`atan2_pair`]) and
-//! `sin`/`cos` of angles within ±π/2, as short polynomials.
+//! Trigonometry for the per-cycle path: `atan2` and `sin`/`cos` of angles within ±π/2, as
+//! short polynomials, also two at once ([`atan2_pair`], [`sin_cos_pair`]: one vector of two
+//! lanes, the same results).
 //!
 //! libm's versions are correct to an ulp everywhere, and spend most of their time on range
 //! reduction and special cases a cycle never meets (a `Monitor::step` calls about eight of
@@ -168,6 +169,19 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     (x * poly(z, &SIN), poly(z, &COS))
 }
 
+/// [`sin_cos`] of two angles at once, `([sin x₀, sin x₁], [cos x₀, cos x₁])`, as
+/// [`atan2_pair`] is to [`atan2`]: the same results.
+#[inline]
+pub fn sin_cos_pair(x: [f64; 2]) -> ([f64; 2], [f64; 2]) {
+    let xv = f64x2::new(x);
+    if !xv.abs().simd_le(f64x2::splat(FRAC_PI_2)).all() {
+        let ((s0, c0), (s1, c1)) = (sin_cos(x[0]), sin_cos(x[1]));
+        return ([s0, s1], [c0, c1]);
+    }
+    let z = xv * xv;
+    ((xv * poly(z, &SIN)).to_array(), poly(z, &COS).to_array())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -277,6 +291,21 @@ mod tests {
         }
         let nan = atan2_pair([f64::NAN, 1.0], [1.0, 1.0]);
         assert!(nan[0].is_nan() && nan[1] == core::f64::consts::FRAC_PI_4);
+    }
+
+    #[test]
+    fn sin_cos_pair_is_sin_cos_in_each_lane() {
+        let xs = spread(5, 100_000, -FRAC_PI_2, FRAC_PI_2).collect::<Vec<_>>();
+        let odd = [0.0, -0.0, FRAC_PI_2, -FRAC_PI_2, 1.6, -3.0, 1e6, f64::NAN];
+        let pairs = xs.windows(2).map(|w| [w[0], w[1]]);
+        for x in pairs.chain(odd.iter().flat_map(|&o| [[o, 0.3], [-0.3, o]])) {
+            let (s, c) = sin_cos_pair(x);
+            for l in 0..2 {
+                let (ws, wc) = sin_cos(x[l]);
+                assert!(s[l].to_bits() == ws.to_bits() || (s[l].is_nan() && ws.is_nan()));
+                assert!(c[l].to_bits() == wc.to_bits() || (c[l].is_nan() && wc.is_nan()));
+            }
+        }
     }
 
     #[test]

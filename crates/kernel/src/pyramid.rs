@@ -15,6 +15,7 @@
 //! `n = (first − G) × (second − G)` with the end points in [`Edge::table_order`].
 
 use nalgebra::{Point3, Vector3};
+use wide::f64x2;
 
 use crate::error::KernelError;
 use crate::geometry::{ContactId, Side, SupportPolygon, MAX_CONTACTS};
@@ -101,8 +102,83 @@ impl EdgeAxis {
         table_sign: 1.0,
         inward: Vector3::new(0.0, 0.0, 0.0),
     };
+}
 
-    /// The face through the apex `g` under `load`.
+/// Three coordinates of two vectors, one vector per lane.
+type Lanes3 = [f64x2; 3];
+
+fn splat3(v: &Vector3<f64>) -> Lanes3 {
+    [f64x2::splat(v.x), f64x2::splat(v.y), f64x2::splat(v.z)]
+}
+
+fn pair3(a: &Vector3<f64>, b: &Vector3<f64>) -> Lanes3 {
+    [
+        f64x2::new([a.x, b.x]),
+        f64x2::new([a.y, b.y]),
+        f64x2::new([a.z, b.z]),
+    ]
+}
+
+fn sub3(a: &Lanes3, b: &Lanes3) -> Lanes3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot3(a: &Lanes3, b: &Lanes3) -> f64x2 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross3(a: &Lanes3, b: &Lanes3) -> Lanes3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// Two edges' [`EdgeAxis`] numbers, one edge per lane: their faces are computed together.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct EdgePair {
+    first: Lanes3,
+    along: Lanes3,
+    axis: Lanes3,
+    inward: Lanes3,
+    len: f64x2,
+    inv_len: f64x2,
+    table_sign: f64x2,
+}
+
+/// The apex-dependent numbers of two faces, one face per lane.
+struct FacePair {
+    /// Face normals, oriented as in [`Face::plane`].
+    n: Lanes3,
+    /// `D` of the planes.
+    d: f64x2,
+    lever: f64x2,
+    /// The plane angle is `atan2(plane_y, plane_x)`, the force angle `atan2(y, x)`.
+    plane_y: f64x2,
+    plane_x: f64x2,
+    y: f64x2,
+    x: f64x2,
+    /// Bit `k` set when lane `k`'s CG lies on its edge's line.
+    singular: u32,
+}
+
+impl EdgePair {
+    fn new(a: &EdgeAxis, b: &EdgeAxis) -> EdgePair {
+        let two = |x: f64, y: f64| f64x2::new([x, y]);
+        EdgePair {
+            first: pair3(&a.first.coords, &b.first.coords),
+            along: pair3(&a.along, &b.along),
+            axis: pair3(&a.axis, &b.axis),
+            inward: pair3(&a.inward, &b.inward),
+            len: two(a.len, b.len),
+            inv_len: two(a.inv_len, b.inv_len),
+            table_sign: two(a.table_sign, b.table_sign),
+        }
+    }
+
+    /// The two faces through the apex `g` under the force `f` and moment `m` (each the same
+    /// in both lanes).
     ///
     /// With `l` the vector from G to the edge line, `â` the axis and `ŵ` the face normal
     /// oriented into the pyramid, `(l̂, â, ŵ)` are orthonormal and `ŵ = ±l̂ × â`, so in the
@@ -110,57 +186,35 @@ impl EdgeAxis {
     /// with `c = (l̂ × â)·ŵ = ±1`, and the force angle is the signed angle from `l̂` to `F*`.
     /// `|n| = |along|·|l|` gives the lever.
     ///
-    /// The two angles are left at zero; what they are computed from is returned with the
-    /// face: `plane_angle = atan2(F·n, |n × F|)` (n oriented inwards: the angle between F and
-    /// the plane, as accurate near ±90° as near 0), `force_angle = atan2(y, x)` (see
-    /// [`PyramidBase::pyramid_into`]).
-    fn face(&self, g: &Point3<f64>, load: &Load) -> Result<FaceGeometry, KernelError> {
-        let f = &load.force_n;
-        let pg = self.first - g;
-        let n = pg.cross(&self.along);
-        let n_norm = n.norm();
-        if !(n_norm > 1e-12) {
-            // The CG lies on the edge's line.
-            return Err(KernelError::Singular);
-        }
-        // Orient n towards the interior (the polygon's centroid lies on the inner side).
-        let s = if pg.dot(&self.inward) >= 0.0 {
-            1.0
-        } else {
-            -1.0
-        };
-        // F·ŵ·|n|, and F·l with l = pg − â(pg·â), F·l̂ = F·l/|l| = F·l·|along|/|n|.
-        let f_w_n = s * f.dot(&n);
+    /// The angles are left to the caller, as arctangents of what is returned:
+    /// `plane_angle = atan2(F·n, |n × F|)` (n oriented inwards: the angle between F and the
+    /// plane, as accurate near ±90° as near 0) and `force_angle = atan2(y, x)`, both
+    /// components of the latter carrying the factor |n| that atan2 does not need.
+    fn faces(&self, g: &Lanes3, f: &Lanes3, m: &Lanes3) -> FacePair {
+        let pg = sub3(&self.first, g);
+        let n = cross3(&pg, &self.along);
+        let n_norm = dot3(&n, &n).sqrt();
+        let singular = (!n_norm.simd_gt(f64x2::splat(1e-12))).to_bitmask();
+        let s = dot3(&pg, &self.inward)
+            .simd_ge(f64x2::splat(0.0))
+            .select(f64x2::splat(1.0), f64x2::splat(-1.0));
+        let f_w_n = s * dot3(f, &n);
         let a = &self.axis;
-        let f_l_n = (f.dot(&pg) - f.dot(a) * pg.dot(a)) * self.len;
-        let couple_n = s * self.table_sign * load.moment_nm.dot(a) * self.len;
-        Ok(FaceGeometry {
-            face: Face {
-                side: self.side,
-                ends: self.ends,
-                plane: [n.x, n.y, n.z, -n.dot(&self.first.coords)],
-                plane_angle_rad: 0.0,
-                force_angle_rad: 0.0,
-                lever_m: n_norm * self.inv_len,
-                axis: *a,
-            },
+        let f_l_n = (dot3(f, &pg) - dot3(f, a) * dot3(&pg, a)) * self.len;
+        let couple_n = s * self.table_sign * dot3(m, a) * self.len;
+        let n_x_f = cross3(&n, f);
+        FacePair {
+            d: dot3(&n, &self.first),
+            lever: n_norm * self.inv_len,
             plane_y: f_w_n,
-            plane_x: n.cross(f).norm(),
-            // Both force-angle components carry the factor 1/|n|, which atan2 does not
-            // need. `+ 0.0` turns −0 into +0: a force exactly on l counts as stable.
-            y: f_w_n + couple_n + 0.0,
+            plane_x: dot3(&n_x_f, &n_x_f).sqrt(),
+            // `+ 0` turns −0 into +0: a force exactly on l counts as stable.
+            y: f_w_n + couple_n + f64x2::splat(0.0),
             x: f_l_n,
-        })
+            n,
+            singular,
+        }
     }
-}
-
-/// A face before its angles, and their arguments.
-struct FaceGeometry {
-    face: Face,
-    plane_y: f64,
-    plane_x: f64,
-    y: f64,
-    x: f64,
 }
 
 /// The base of a stability pyramid: a support polygon with, per edge, everything its face
@@ -170,6 +224,8 @@ struct FaceGeometry {
 pub struct PyramidBase {
     polygon: SupportPolygon,
     edges: [EdgeAxis; MAX_CONTACTS],
+    /// Edges `2k` and `2k + 1` (an odd last edge in both lanes).
+    pairs: [EdgePair; MAX_CONTACTS / 2],
     support_plane: [f64; 4],
 }
 
@@ -197,9 +253,14 @@ impl PyramidBase {
                 inward: along.cross(&(centroid - p)),
             };
         }
+        let last = polygon.len().saturating_sub(1);
+        let pairs = core::array::from_fn(|k| {
+            EdgePair::new(&edges[(2 * k).min(last)], &edges[(2 * k + 1).min(last)])
+        });
         PyramidBase {
             polygon: *polygon,
             edges,
+            pairs,
             support_plane: polygon.support_plane(),
         }
     }
@@ -242,14 +303,49 @@ impl PyramidBase {
         let len = self.polygon.len();
         // Geometry of every face first, then the angles: the faces' transcendental
         // functions are independent of each other and overlap in the processor.
-        let mut args = [([0.0; 2], [0.0; 2]); MAX_CONTACTS];
-        for (i, edge) in self.edges.iter().enumerate().take(len) {
-            let fg = edge.face(cg_m, load)?;
-            out.faces[i] = fg.face;
-            args[i] = ([fg.plane_y, fg.y], [fg.plane_x, fg.x]);
+        let (g, f, m) = (splat3(&cg_m.coords), splat3(&f), splat3(&load.moment_nm));
+        // Faces two at a time, an odd last one in both lanes of its pair.
+        let pairs = len.div_ceil(2);
+        let zero = f64x2::splat(0.0);
+        let mut args = [[zero; 4]; MAX_CONTACTS / 2];
+        for (k, pair) in self.pairs.iter().enumerate().take(pairs) {
+            let p = pair.faces(&g, &f, &m);
+            if p.singular != 0 {
+                // The CG lies on an edge's line.
+                return Err(KernelError::Singular);
+            }
+            let [nx, ny, nz, d] = [p.n[0], p.n[1], p.n[2], p.d].map(f64x2::to_array);
+            let lever = p.lever.to_array();
+            for lane in 0..2 {
+                let i = (2 * k + lane).min(len - 1);
+                let edge = &self.edges[i];
+                out.faces[i] = Face {
+                    side: edge.side,
+                    ends: edge.ends,
+                    plane: [nx[lane], ny[lane], nz[lane], -d[lane]],
+                    plane_angle_rad: 0.0,
+                    force_angle_rad: 0.0,
+                    lever_m: lever[lane],
+                    axis: edge.axis,
+                };
+            }
+            args[k] = [p.plane_y, p.plane_x, p.y, p.x];
         }
-        for (face, &(y, x)) in out.faces[..len].iter_mut().zip(&args[..len]) {
-            [face.plane_angle_rad, face.force_angle_rad] = trig::atan2_pair(y, x);
+        for (k, [plane_y, plane_x, y, x]) in args.iter().enumerate().take(len / 2) {
+            let plane = trig::atan2_lanes(*plane_y, *plane_x).to_array();
+            let force = trig::atan2_lanes(*y, *x).to_array();
+            for lane in 0..2 {
+                let face = &mut out.faces[2 * k + lane];
+                face.plane_angle_rad = plane[lane];
+                face.force_angle_rad = force[lane];
+            }
+        }
+        if len % 2 == 1 {
+            // The odd face's two angles in the two lanes of one arctangent.
+            let [plane_y, plane_x, y, x] = args[len / 2].map(|v| v.to_array()[0]);
+            let face = &mut out.faces[len - 1];
+            [face.plane_angle_rad, face.force_angle_rad] =
+                trig::atan2_pair([plane_y, y], [plane_x, x]);
         }
         out.critical = 0;
         out.by_side = [MAX_CONTACTS; 4];
@@ -482,6 +578,23 @@ mod tests {
                 .retain(|id| id != crate::ContactId::RearRight)
                 .unwrap(),
         ];
+        // Outrigger pads on an ellipse, five to eight of them (odd and even counts: the
+        // faces are computed two at a time, an odd last one alone).
+        let pads = (5..=MAX_CONTACTS).map(|n| {
+            let pads: Vec<_> = (0..n)
+                .map(|k| {
+                    let t = 0.3 + core::f64::consts::TAU * k as f64 / n as f64;
+                    let p = Point3::new(
+                        0.9 + 1.6 * libm::cos(t),
+                        1.2 * libm::sin(t),
+                        0.02 * k as f64,
+                    );
+                    (crate::ContactId::Outrigger(k as u8), p)
+                })
+                .collect();
+            SupportPolygon::new(&pads).unwrap()
+        });
+        let polygons: Vec<_> = polygons.into_iter().chain(pads).collect();
         let mut next = crate::xorshift::uniform(0x9E37_79B9_7F4A_7C15);
         let mut checked = 0;
         for polygon in &polygons {
@@ -523,6 +636,6 @@ mod tests {
                 assert_eq!(p.critical().plane_angle_rad, critical);
             }
         }
-        assert_eq!(checked, 2_000 * (3 + 4 + 4 + 4 + 3));
+        assert_eq!(checked, 2_000 * (3 + 4 + 4 + 4 + 3 + 5 + 6 + 7 + 8));
     }
 }

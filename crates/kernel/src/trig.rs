@@ -134,13 +134,18 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     r.copysign(y)
 }
 
-/// [`atan2`] of two pairs at once, `[atan2(y[0], x[0]), atan2(y[1], x[1])]`, in the two
-/// lanes of one vector (SSE2 on x86-64, NEON on AArch64, plain `f64`s elsewhere): the same
-/// operations as [`atan2`] with its branches as lane masks, so the same results, for about
-/// the price of one.
+/// [`atan2`] of two pairs at once, `[atan2(y[0], x[0]), atan2(y[1], x[1])]` (see
+/// [`atan2_lanes`]).
 #[inline]
 pub fn atan2_pair(y: [f64; 2], x: [f64; 2]) -> [f64; 2] {
-    let (yv, xv) = (f64x2::new(y), f64x2::new(x));
+    atan2_lanes(f64x2::new(y), f64x2::new(x)).to_array()
+}
+
+/// [`atan2`] in each of the two lanes of a vector (SSE2 on x86-64, NEON on AArch64, plain
+/// `f64`s elsewhere): the same operations as [`atan2`] with its branches as lane masks, so
+/// the same results, for about the price of one.
+#[inline]
+pub fn atan2_lanes(yv: f64x2, xv: f64x2) -> f64x2 {
     let sign = f64x2::splat(-0.0);
     let (ax, ay) = (xv.abs(), yv.abs());
     let swap = ay.simd_gt(ax);
@@ -148,7 +153,8 @@ pub fn atan2_pair(y: [f64; 2], x: [f64; 2]) -> [f64; 2] {
     let reduce = num.simd_gt(f64x2::splat(TAN_FRAC_PI_8) * den);
     let u = (num - (reduce & den)) / (den + (reduce & num));
     if (u.is_nan() | den.simd_gt(f64x2::splat(1e300))).any() {
-        return [atan2(y[0], x[0]), atan2(y[1], x[1])];
+        let (y, x) = (yv.to_array(), xv.to_array());
+        return f64x2::new([atan2(y[0], x[0]), atan2(y[1], x[1])]);
     }
     let mut r = u * poly(u * u, &ATAN);
     r += reduce & f64x2::splat(FRAC_PI_4);
@@ -156,7 +162,7 @@ pub fn atan2_pair(y: [f64; 2], x: [f64; 2]) -> [f64; 2] {
     r = (r ^ (swap & sign)) + (swap & f64x2::splat(FRAC_PI_2));
     let left = xv.is_sign_negative();
     r = (r ^ (left & sign)) + (left & f64x2::splat(PI));
-    ((r & !sign) | (yv & sign)).to_array()
+    (r & !sign) | (yv & sign)
 }
 
 /// `(sin x, cos x)`.

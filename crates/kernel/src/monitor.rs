@@ -747,8 +747,14 @@ impl Model {
         if phase == Phase::AtStop && (reactions.lifted[0] || reactions.lifted[1]) {
             phase = Phase::PhaseII;
         }
-        base.pyramid_into(&mut out.pyramid, &mass.cg_m, &load)?;
-        if from.is_none() || *polygon_from != from {
+        // The faces' parts that come from the edges alone are there when the polygon is.
+        let refill = from.is_some() && *polygon_from == from;
+        if !refill {
+            // A pyramid that fails half-way leaves faces of two bases.
+            *polygon_from = None;
+        }
+        base.pyramid_over(&mut out.pyramid, &mass.cg_m, &load, refill)?;
+        if !refill {
             out.polygon.assign(base.polygon());
             *polygon_from = from;
         }
@@ -1102,6 +1108,43 @@ pub(crate) mod tests {
             assert_eq!(x.to_bits(), y.to_bits());
         }
         assert_eq!(a.indices.si.to_bits(), b.indices.si.to_bits());
+    }
+
+    /// A monitor reuses what its last assessment holds of an unchanged support (polygon,
+    /// the faces' edges): over samples that change the support back and forth (free pivot,
+    /// either stop, lifted tyres, the odd error), every assessment equals a fresh monitor's.
+    #[test]
+    fn a_running_monitor_matches_a_fresh_one_on_every_sample() {
+        for axle in [AxleMode::Stops, AxleMode::Locked] {
+            let mut running = monitor(axle);
+            let mut next = crate::xorshift::uniform(0x2545_F491_4F6C_DD1D);
+            let (mut ok, mut errors, mut supports) = (0, 0, [0; 3]);
+            for k in 0..3000 {
+                let att = Attitude {
+                    pitch_rad: 0.3 * (next() - 0.5),
+                    roll_rad: 0.6 * (next() - 0.5),
+                };
+                let mut s =
+                    Sample::at_rest(k, att, 1.2 * next() - 0.17, 1.2 * next(), 1600.0 * next());
+                s.accel_mps2 = Vector3::new(4.0 * (next() - 0.5), 3.0 * (next() - 0.5), 0.0);
+                if k % 97 == 0 {
+                    s.boom_angle_rad = f64::NAN;
+                }
+                let got = running.step(&s);
+                let want = monitor(axle).step(&s);
+                assert_eq!(got, want, "sample {k}");
+                match got {
+                    Ok(a) => {
+                        ok += 1;
+                        supports[a.pyramid.faces().len() - 2] += 1;
+                    }
+                    Err(_) => errors += 1,
+                }
+            }
+            assert!(ok > 2500 && errors > 25, "{ok} {errors}");
+            // Triangles and rectangles both met, over and over.
+            assert!(supports[1] > 50 && supports[2] > 50, "{supports:?}");
+        }
     }
 
     #[test]

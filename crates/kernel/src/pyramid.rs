@@ -284,6 +284,18 @@ impl PyramidBase {
         cg_m: &Point3<f64>,
         load: &Load,
     ) -> Result<(), KernelError> {
+        self.pyramid_over(out, cg_m, load, false)
+    }
+
+    /// [`PyramidBase::pyramid_into`] over a pyramid this base filled before when `refill`:
+    /// what its faces take from the edges alone (side, ends, axis) is already there.
+    pub(crate) fn pyramid_over(
+        &self,
+        out: &mut Pyramid,
+        cg_m: &Point3<f64>,
+        load: &Load,
+        refill: bool,
+    ) -> Result<(), KernelError> {
         let f = load.force_n;
         if !load.is_finite() {
             return Err(KernelError::Singular);
@@ -318,16 +330,13 @@ impl PyramidBase {
             let lever = p.lever.to_array();
             for lane in 0..2 {
                 let i = (2 * k + lane).min(len - 1);
-                let edge = &self.edges[i];
-                out.faces[i] = Face {
-                    side: edge.side,
-                    ends: edge.ends,
-                    plane: [nx[lane], ny[lane], nz[lane], -d[lane]],
-                    plane_angle_rad: 0.0,
-                    force_angle_rad: 0.0,
-                    lever_m: lever[lane],
-                    axis: edge.axis,
-                };
+                let face = &mut out.faces[i];
+                if !refill {
+                    let edge = &self.edges[i];
+                    (face.side, face.ends, face.axis) = (edge.side, edge.ends, edge.axis);
+                }
+                face.plane = [nx[lane], ny[lane], nz[lane], -d[lane]];
+                face.lever_m = lever[lane];
             }
             args[k] = [p.plane_y, p.plane_x, p.y, p.x];
         }

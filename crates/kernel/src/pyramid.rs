@@ -57,12 +57,12 @@ impl Face {
 #[derive(Clone, Copy)]
 pub struct Pyramid {
     faces: [Face; MAX_CONTACTS],
-    len: usize,
+    len: u8,
     /// Index of the face with the smallest plane angle.
-    critical: usize,
+    critical: u8,
     /// Per side (`[front, rear, left, right]`) the index of its most critical face, or
     /// `MAX_CONTACTS` when the polygon has no edge on that side.
-    by_side: [usize; 4],
+    by_side: [u8; 4],
     /// The support plane `[A, B, C, D]` through the polygon's first three vertices.
     pub support_plane: [f64; 4],
 }
@@ -356,19 +356,20 @@ impl PyramidBase {
             [face.plane_angle_rad, face.force_angle_rad] =
                 trig::atan2_pair([plane_y, y], [plane_x, x]);
         }
-        out.critical = 0;
-        out.by_side = [MAX_CONTACTS; 4];
+        let (mut critical, mut by_side) = (0, [MAX_CONTACTS; 4]);
         for (i, face) in out.faces.iter().enumerate().take(len) {
             let margin = face.plane_angle_rad;
-            if margin < out.faces[out.critical].plane_angle_rad {
-                out.critical = i;
+            if margin < out.faces[critical].plane_angle_rad {
+                critical = i;
             }
-            let best = &mut out.by_side[face.side.index()];
+            let best = &mut by_side[face.side.index()];
             if *best == MAX_CONTACTS || margin < out.faces[*best].plane_angle_rad {
                 *best = i;
             }
         }
-        out.len = len;
+        out.len = len as u8;
+        out.critical = critical as u8;
+        out.by_side = by_side.map(|i| i as u8);
         out.support_plane = self.support_plane;
         Ok(())
     }
@@ -396,7 +397,7 @@ impl Pyramid {
         faces: [Face::EMPTY; MAX_CONTACTS],
         len: 0,
         critical: 0,
-        by_side: [MAX_CONTACTS; 4],
+        by_side: [MAX_CONTACTS as u8; 4],
         support_plane: [0.0; 4],
     };
 
@@ -412,17 +413,17 @@ impl Pyramid {
 
     /// The faces, one per polygon edge, in edge order.
     pub fn faces(&self) -> &[Face] {
-        &self.faces[..self.len]
+        &self.faces[..usize::from(self.len)]
     }
 
     /// The face with the smallest plane-angle margin.
     pub fn critical(&self) -> &Face {
-        &self.faces[self.critical]
+        &self.faces[usize::from(self.critical)]
     }
 
     /// The most critical face bounding `side`, if the polygon has one.
     pub fn side(&self, side: Side) -> Option<&Face> {
-        self.faces[..self.len].get(self.by_side[side.index()])
+        self.faces[..usize::from(self.len)].get(usize::from(self.by_side[side.index()]))
     }
 }
 

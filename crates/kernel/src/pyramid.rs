@@ -195,9 +195,11 @@ impl EdgePair {
         let n = cross3(&pg, &self.along);
         let n_norm = dot3(&n, &n).sqrt();
         let singular = (!n_norm.simd_gt(f64x2::splat(1e-12))).to_bitmask();
+        // Orient n towards the interior (the polygon's centroid lies on the inner side).
         let s = dot3(&pg, &self.inward)
             .simd_ge(f64x2::splat(0.0))
             .select(f64x2::splat(1.0), f64x2::splat(-1.0));
+        // F·ŵ·|n|, and F·l with l = pg − â(pg·â), F·l̂ = F·l/|l| = F·l·|along|/|n|.
         let f_w_n = s * dot3(f, &n);
         let a = &self.axis;
         let f_l_n = (dot3(f, &pg) - dot3(f, a) * dot3(&pg, a)) * self.len;

@@ -5,9 +5,8 @@
 //! libm's versions are correct to an ulp everywhere, and spend most of their time on range
 //! reduction and special cases a cycle never meets (a `Monitor::step` calls about eight of
 //! them). These are within two units in the last place of libm on their domain (tests
-//! below) and hand everything
-//! else — zeros on both axes, infinities, NaN, angles past ±π/2 — to libm, so every input
-//! still gets libm's answer to within rounding.
+//! below) and hand everything else — zeros on both axes, infinities, NaN, angles past ±π/2 —
+//! to libm, so every input still gets libm's answer to within rounding.
 //!
 //! The coefficients are Chebyshev fits (mpmath `chebyfit`, 50 digits) in `z = x²`:
 //! `atan(u) = u·P(u²)` on `|u| ≤ tan(π/8)`, `sin(x) = x·S(x²)` and `cos(x) = C(x²)` on
@@ -143,7 +142,8 @@ pub fn atan2_pair(y: [f64; 2], x: [f64; 2]) -> [f64; 2] {
 
 /// [`atan2`] in each of the two lanes of a vector (SSE2 on x86-64, NEON on AArch64, plain
 /// `f64`s elsewhere): the same operations as [`atan2`] with its branches as lane masks, so
-/// the same results, for about the price of one.
+/// the same results, for about the price of one. (A scalar `atan2` as one lane of this was
+/// measured: +130 instructions and +20–35 ns a step, so both forms stay.)
 #[inline]
 pub fn atan2_lanes(yv: f64x2, xv: f64x2) -> f64x2 {
     let sign = f64x2::splat(-0.0);

@@ -258,7 +258,7 @@ impl MassModel {
                 *s += v;
             }
         }
-        let cg = Point3::from(moment / mass);
+        let cg = Point3::from(moment * (1.0 / mass));
         let g = &cg.coords;
         let [xx, yy, zz, xy, xz, yz] = [
             second[0] - g.x * moment.x,

@@ -31,21 +31,27 @@ pub fn ssf(mean_track_m: f64, cg_height_m: f64) -> f64 {
 /// Lateral load-transfer ratio, right minus left over the total (eq 2). With a pivoted axle
 /// LTR = ±1 is **not** the lift-off criterion: use the individual reactions.
 pub fn ltr(r: &Reactions) -> f64 {
-    let [fr, fl, rr, rl] = r.normal_n;
-    ratio((fr + rr) - (fl + rl), fr + fl + rr + rl)
+    transfer_ratios(r)[0]
 }
 
 /// Longitudinal load-transfer ratio, front minus rear over the total (eq 3).
 pub fn lltr(r: &Reactions) -> f64 {
-    let [fr, fl, rr, rl] = r.normal_n;
-    ratio((fl + fr) - (rl + rr), fr + fl + rr + rl)
+    transfer_ratios(r)[1]
 }
 
-fn ratio(num: f64, den: f64) -> f64 {
-    if den.abs() > 0.0 {
-        num / den
+/// `[LTR, LLTR]` over one reciprocal of the total (0 when the total is).
+#[inline]
+fn transfer_ratios(r: &Reactions) -> [f64; 2] {
+    let [fr, fl, rr, rl] = r.normal_n;
+    let total = fr + fl + rr + rl;
+    if total.abs() > 0.0 {
+        let per_total = 1.0 / total;
+        [
+            ((fr + rr) - (fl + rl)) * per_total,
+            ((fl + fr) - (rl + rr)) * per_total,
+        ]
     } else {
-        0.0
+        [0.0; 2]
     }
 }
 

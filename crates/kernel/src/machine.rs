@@ -70,7 +70,31 @@ impl LoadCell {
 
     /// Rear-axle reaction implied by a reading, N.
     pub fn reaction_n(&self, reading_n: f64) -> f64 {
-        (reading_n - self.offset_n) / self.gain
+        self.inverse().reaction_n(reading_n)
+    }
+
+    /// [`LoadCell::reaction_n`] with the gain inverted once, for a monitor to keep: a
+    /// multiplication each cycle instead of a division.
+    pub(crate) fn inverse(&self) -> LoadCellInverse {
+        LoadCellInverse {
+            offset_n: self.offset_n,
+            per_gain: 1.0 / self.gain,
+        }
+    }
+}
+
+/// A load cell's reading → rear-axle reaction map (see [`LoadCell::inverse`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct LoadCellInverse {
+    offset_n: f64,
+    /// `1/gain`.
+    per_gain: f64,
+}
+
+impl LoadCellInverse {
+    /// Rear-axle reaction implied by a reading, N.
+    pub(crate) fn reaction_n(&self, reading_n: f64) -> f64 {
+        (reading_n - self.offset_n) * self.per_gain
     }
 }
 

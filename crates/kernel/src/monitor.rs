@@ -24,7 +24,7 @@ use crate::frames::Attitude;
 use crate::geometry::{ContactId, Geometry, Side};
 use crate::indices::{critical_roll_rate, lltr, ltr, ssf, stability_index, Indices};
 use crate::loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
-use crate::machine::{LoadCell, Machine, Tyres};
+use crate::machine::{LoadCell, LoadCellInverse, Machine, Tyres};
 use crate::pyramid::{Pyramid, PyramidBase};
 use crate::rear_axle::{AxleMode, Phase};
 use crate::transfer::{
@@ -106,6 +106,14 @@ pub struct Nominal {
     pub margin_rad: [f64; 4],
     /// Nominal resultant force (the unladen machine's weight), N.
     pub force_n: f64,
+}
+
+impl Nominal {
+    /// Per side, the factor `1/(θ_nom·|F_nom|)` that turns `θ·|F|` into the normalised
+    /// margin (a monitor keeps it: multiplications each cycle instead of divisions).
+    pub fn per_unit(&self) -> [f64; 4] {
+        self.margin_rad.map(|m| 1.0 / (m * self.force_n))
+    }
 }
 
 /// Monitor configuration.
@@ -424,8 +432,12 @@ struct Model {
     geometry: Geometry,
     tyres: Tyres,
     load_cell: LoadCell,
+    /// `load_cell`'s reading → reaction map, its gain inverted once.
+    cell_inverse: LoadCellInverse,
     mass: Option<MassModel>,
     config: MonitorConfig,
+    /// `config.nominal.per_unit()`.
+    per_nominal: [f64; 4],
     bases: Bases,
 }
 
@@ -434,14 +446,13 @@ impl Monitor {
     pub fn new(machine: Machine, config: MonitorConfig) -> Result<Monitor, KernelError> {
         machine.validate()?;
         config.validate()?;
-        Ok(Monitor::of(Model {
-            geometry: machine.geometry,
-            tyres: machine.tyres,
-            load_cell: machine.load_cell,
-            mass: Some(machine.mass),
+        Ok(Monitor::of(Model::new(
+            machine.geometry,
+            machine.tyres,
+            machine.load_cell,
+            Some(machine.mass),
             config,
-            bases: Bases::new(&machine.geometry, &machine.tyres),
-        }))
+        )))
     }
 
     /// A monitor for a machine known only by its geometry: [`Monitor::assess_mass`] works
@@ -457,14 +468,9 @@ impl Monitor {
         tyres.validate()?;
         load_cell.validate()?;
         config.validate()?;
-        Ok(Monitor::of(Model {
-            geometry,
-            tyres,
-            load_cell,
-            mass: None,
-            config,
-            bases: Bases::new(&geometry, &tyres),
-        }))
+        Ok(Monitor::of(Model::new(
+            geometry, tyres, load_cell, None, config,
+        )))
     }
 
     fn of(model: Model) -> Monitor {
@@ -554,6 +560,27 @@ impl Monitor {
 }
 
 impl Model {
+    /// The model of a validated machine and configuration, with what each cycle needs of
+    /// them prepared.
+    fn new(
+        geometry: Geometry,
+        tyres: Tyres,
+        load_cell: LoadCell,
+        mass: Option<MassModel>,
+        config: MonitorConfig,
+    ) -> Model {
+        Model {
+            geometry,
+            tyres,
+            load_cell,
+            cell_inverse: load_cell.inverse(),
+            mass,
+            config,
+            per_nominal: config.nominal.per_unit(),
+            bases: Bases::new(&geometry, &tyres),
+        }
+    }
+
     fn check(&self, s: &Sample) -> Result<(), KernelError> {
         let c = &self.config;
         let (att, rate, acc) = (c.max_attitude_rad, c.max_rate_rad_s, c.max_accel_mps2);
@@ -697,7 +724,7 @@ impl Model {
         if !(libm::fabs(slope) > 1e-9) {
             return Err(KernelError::Singular);
         }
-        let target = self.load_cell.reaction_n(reading_n);
+        let target = self.cell_inverse.reaction_n(reading_n);
         Ok(((target - r0) / slope).clamp(0.0, m.max_payload_kg * 1.5))
     }
 
@@ -761,13 +788,11 @@ impl Model {
         let pyramid = &out.pyramid;
 
         let f_norm = load.force_n.norm();
-        let nominal = &self.config.nominal;
         let mut min_norm = f64::INFINITY;
         for side in Side::ALL {
             out.normalised[side.index()] = match pyramid.side(side) {
                 Some(face) => {
-                    let normalised = face.plane_angle_rad * f_norm
-                        / (nominal.margin_rad[side.index()] * nominal.force_n);
+                    let normalised = face.plane_angle_rad * f_norm * self.per_nominal[side.index()];
                     min_norm = min_norm.min(normalised);
                     normalised
                 }
@@ -780,14 +805,17 @@ impl Model {
         out.min_normalised = min_norm;
 
         // Indices. The critical lateral side is the one with the smaller margin.
-        let (lat_side, lat) = match (pyramid.side(Side::Left), pyramid.side(Side::Right)) {
-            (Some(l), Some(r)) if l.plane_angle_rad < r.plane_angle_rad => (Side::Left, Some(l)),
-            (_, Some(r)) => (Side::Right, Some(r)),
-            (Some(l), None) => (Side::Left, Some(l)),
-            (None, None) => (Side::Right, None),
+        let (left, right) = (pyramid.side(Side::Left), pyramid.side(Side::Right));
+        let left_wins = match (left, right) {
+            (Some(l), Some(r)) => l.plane_angle_rad < r.plane_angle_rad,
+            (l, _) => l.is_some(),
+        };
+        let (lat, sign) = if left_wins {
+            (left, -1.0)
+        } else {
+            (right, 1.0)
         };
         // Roll towards the side: + roll is rolled to the right.
-        let sign = if lat_side == Side::Right { 1.0 } else { -1.0 };
         let (roll_toward, rate_toward) = (sign * s.attitude.roll_rad, sign * s.roll_rate_rad_s);
         let (crit_roll, crit_rate) = match lat {
             Some(face) => (
@@ -808,19 +836,24 @@ impl Model {
         out.load_cell = s.rear_axle_load_n.map(|reading| {
             let cell = &self.load_cell;
             let predicted = cell.reading_n(reactions.rear_axle_n);
-            let from_cell = cell.reaction_n(reading);
+            let from_cell = self.cell_inverse.reaction_n(reading);
             let residual = from_cell - reactions.rear_axle_n;
             let total = reactions.total_n();
             let b = g.wheelbase_m;
-            let x_cp = if total > 0.0 {
-                b * (1.0 - from_cell / total)
-            } else {
-                b
-            };
             let (xg, zg) = (mass.cg_m.x, mass.cg_m.z);
-            // atan2(b − x_G, z_G) − atan2(x_cp − x_G, z_G) as one atan2.
-            let (u, v) = (b - xg, x_cp - xg);
-            let front_margin = trig::atan2(zg * (u - v), zg * zg + u * v);
+            // The centre of pressure the cell implies, x_cp = b·(1 − reaction/total), and the
+            // margin atan2(b − x_G, z_G) − atan2(x_cp − x_G, z_G) as one atan2 of
+            // (z_G·(u − v), z_G² + u·v), u = b − x_G, v = x_cp − x_G: both scaled by the total
+            // (> 0), which leaves the angle and saves a division.
+            let u = b - xg;
+            let (y, x) = if total > 0.0 {
+                let v_total = b * (total - from_cell) - xg * total;
+                (zg * b * from_cell, zg * zg * total + u * v_total)
+            } else {
+                // No load: x_cp = b, no margin from the cell.
+                (0.0, zg * zg + u * u)
+            };
+            let front_margin = trig::atan2(y, x);
             LoadCellCheck {
                 measured_n: reading,
                 predicted_n: predicted,

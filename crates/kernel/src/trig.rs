@@ -110,20 +110,17 @@ pub fn atan2(y: f64, x: f64) -> f64 {
     // t = num/den; above tan(π/8) use (t − 1)/(t + 1) = (num − den)/(num + den): one
     // division either way.
     let reduce = num > TAN_FRAC_PI_8 * den;
-    let u = if reduce {
-        (num - den) / (num + den)
-    } else {
-        num / den
-    };
+    // As arithmetic, not a branch the data decides: `k·den` and `k·num` are exact, and
+    // adding or subtracting a zero changes nothing.
+    let k = if reduce { 1.0 } else { 0.0 };
+    let u = (num - k * den) / (den + k * num);
     // Both zero, a NaN or an infinity give a NaN quotient; near the largest finite values
     // `num + den` could overflow.
     if u.is_nan() || den > 1e300 {
         return libm::atan2(y, x);
     }
     let mut r = u * poly(u * u, &ATAN);
-    if reduce {
-        r += FRAC_PI_4;
-    }
+    r += k * FRAC_PI_4;
     if swap {
         r = FRAC_PI_2 - r;
     }

@@ -62,20 +62,58 @@ pub fn critical_roll_rate(
     force_n: f64,
     face: &Face,
 ) -> f64 {
-    let theta = face.force_angle_rad;
-    if !(theta > 0.0) || !(mass_kg > 0.0) {
-        return 0.0;
+    RollEnergy::of(mass_kg, inertia_kgm2, force_n, face).critical_rate()
+}
+
+/// Tipping over a face's axis by the roll rate φ̇: `½·I_axis·φ̇_cri² = E` (see the module
+/// docs), kept as `2E` and `I_axis` so that SI needs neither the division nor the square
+/// root of the critical rate itself.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct RollEnergy {
+    /// `2E`, J (0 when the face is not stable or the inertia is not positive).
+    pub(crate) twice_energy_j: f64,
+    /// `I_axis`, kg·m².
+    pub(crate) inertia_kgm2: f64,
+}
+
+impl RollEnergy {
+    /// No face: no critical rate.
+    pub(crate) const NONE: RollEnergy = RollEnergy {
+        twice_energy_j: 0.0,
+        inertia_kgm2: 0.0,
+    };
+
+    pub(crate) fn of(
+        mass_kg: f64,
+        inertia_kgm2: &Matrix3<f64>,
+        force_n: f64,
+        face: &Face,
+    ) -> RollEnergy {
+        let theta = face.force_angle_rad;
+        if !(theta > 0.0) || !(mass_kg > 0.0) {
+            return RollEnergy::NONE;
+        }
+        let d = face.lever_m;
+        let a = face.axis;
+        let i_axis = (a.transpose() * inertia_kgm2 * a)[(0, 0)] + mass_kg * d * d;
+        if !(i_axis > 0.0) {
+            return RollEnergy::NONE;
+        }
+        // m·g_eff = |F|; 1 − cos θ = 2·sin²(θ/2), without cancellation for small margins.
+        let half = crate::trig::sin_cos(0.5 * theta).0;
+        RollEnergy {
+            twice_energy_j: 4.0 * force_n * d * half * half,
+            inertia_kgm2: i_axis,
+        }
     }
-    let d = face.lever_m;
-    let a = face.axis;
-    let i_axis = (a.transpose() * inertia_kgm2 * a)[(0, 0)] + mass_kg * d * d;
-    // m·g_eff = |F|; 1 − cos θ = 2·sin²(θ/2), without cancellation for small margins.
-    let half = crate::trig::sin_cos(0.5 * theta).0;
-    let energy = force_n * d * 2.0 * half * half;
-    if i_axis > 0.0 {
-        libm::sqrt(2.0 * energy / i_axis)
-    } else {
-        0.0
+
+    /// `φ̇_cri = √(2E/I_axis)`, rad/s (0 without a critical rate).
+    pub(crate) fn critical_rate(&self) -> f64 {
+        if self.twice_energy_j > 0.0 {
+            libm::sqrt(self.twice_energy_j / self.inertia_kgm2)
+        } else {
+            0.0
+        }
     }
 }
 
@@ -86,18 +124,33 @@ pub fn stability_index(
     roll_rate_toward_rad_s: f64,
     critical_roll_rate_rad_s: f64,
 ) -> f64 {
-    let angle = if critical_roll_rad > 0.0 {
-        (1.0 - roll_toward_rad.max(0.0) / critical_roll_rad).max(0.0)
+    let rate = roll_rate_toward_rad_s.max(0.0);
+    let critical = critical_roll_rate_rad_s.max(0.0);
+    stability_index_of_squares(
+        roll_toward_rad,
+        critical_roll_rad,
+        rate * rate,
+        critical * critical,
+    )
+}
+
+/// [`stability_index`] with the roll rate's ratio given as `rate_sq / critical_sq`, the
+/// squares of the rate towards the side and of the critical rate times any common positive
+/// factor; one division for both factors:
+/// `SI = 100·(φ_cri − φ⁺)⁺·(c − r)⁺ / (φ_cri·c)` with `r = rate_sq`, `c = critical_sq`.
+pub(crate) fn stability_index_of_squares(
+    roll_toward_rad: f64,
+    critical_roll_rad: f64,
+    rate_sq: f64,
+    critical_sq: f64,
+) -> f64 {
+    if critical_roll_rad > 0.0 && critical_sq > 0.0 {
+        let angle = (critical_roll_rad - roll_toward_rad.max(0.0)).max(0.0);
+        let rate = (critical_sq - rate_sq).max(0.0);
+        100.0 * angle * rate / (critical_roll_rad * critical_sq)
     } else {
         0.0
-    };
-    let rate = if critical_roll_rate_rad_s > 0.0 {
-        let q = roll_rate_toward_rad_s.max(0.0) / critical_roll_rate_rad_s;
-        (1.0 - q * q).max(0.0)
-    } else {
-        0.0
-    };
-    100.0 * angle * rate
+    }
 }
 
 /// All indices of one assessment.

@@ -22,7 +22,7 @@ use crate::cg::MassState;
 use crate::error::{check_input, check_param, Field, KernelError};
 use crate::frames::Attitude;
 use crate::geometry::{ContactId, Geometry, Side};
-use crate::indices::{critical_roll_rate, lltr, ltr, ssf, stability_index, Indices};
+use crate::indices::{lltr, ltr, ssf, stability_index_of_squares, Indices, RollEnergy};
 use crate::loads::{resultant_load, FunctionalLoad, Load, MAX_FUNCTIONAL_LOADS};
 use crate::machine::{LoadCell, LoadCellInverse, Machine, Tyres};
 use crate::pyramid::{Pyramid, PyramidBase};
@@ -817,20 +817,22 @@ impl Model {
         };
         // Roll towards the side: + roll is rolled to the right.
         let (roll_toward, rate_toward) = (sign * s.attitude.roll_rad, sign * s.roll_rate_rad_s);
-        let (crit_roll, crit_rate) = match lat {
+        let (crit_roll, energy) = match lat {
             Some(face) => (
                 roll_toward.max(0.0) + face.force_angle_rad.max(0.0),
-                critical_roll_rate(mass.mass_kg, &mass.inertia_kgm2, f_norm, face),
+                RollEnergy::of(mass.mass_kg, &mass.inertia_kgm2, f_norm, face),
             ),
-            None => (0.0, 0.0),
+            None => (0.0, RollEnergy::NONE),
         };
+        // (φ̇/φ̇_cri)² = φ̇²·I_axis / 2E.
+        let rate_sq = rate_toward.max(0.0) * rate_toward.max(0.0) * energy.inertia_kgm2;
         out.indices = Indices {
             ssf: ssf(g.mean_track_m(), mass.cg_m.z),
             ltr: ltr(&reactions),
             lltr: lltr(&reactions),
-            si: stability_index(roll_toward, crit_roll, rate_toward, crit_rate),
+            si: stability_index_of_squares(roll_toward, crit_roll, rate_sq, energy.twice_energy_j),
             critical_roll_rad: crit_roll,
-            critical_roll_rate_rad_s: crit_rate,
+            critical_roll_rate_rad_s: energy.critical_rate(),
         };
 
         out.load_cell = s.rear_axle_load_n.map(|reading| {

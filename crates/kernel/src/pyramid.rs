@@ -302,8 +302,8 @@ impl PyramidBase {
         if !load.is_finite() {
             return Err(KernelError::Singular);
         }
-        let f_norm = f.norm();
-        if !(f_norm > 1e-9) {
+        // |F| > 10⁻⁹ N, without the square root (false for a NaN).
+        if !(f.norm_squared() > 1e-18) {
             return Err(KernelError::NoDownforce);
         }
         // The apex must lie above the support plane, or the pyramid is inverted (a CG below

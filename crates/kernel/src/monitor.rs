@@ -264,7 +264,11 @@ pub struct LoadCellCheck {
 }
 
 /// Everything one cycle decides.
+///
+/// Aligned to a cache line (its 1 408 bytes are 22 of them): copied out of the monitor by
+/// [`Monitor::step`], it then moves without loads or stores split across lines.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(align(64))]
 pub struct Assessment {
     /// Sample time, ns.
     pub t_ns: u64,

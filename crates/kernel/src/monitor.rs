@@ -829,7 +829,8 @@ impl Model {
             None => (0.0, RollEnergy::NONE),
         };
         // (φ̇/φ̇_cri)² = φ̇²·I_axis / 2E.
-        let rate_sq = rate_toward.max(0.0) * rate_toward.max(0.0) * energy.inertia_kgm2;
+        let rate = rate_toward.max(0.0);
+        let rate_sq = rate * rate * energy.inertia_kgm2;
         out.indices = Indices {
             ssf: ssf(g.mean_track_m(), mass.cg_m.z),
             ltr: ltr(&reactions),
@@ -1029,6 +1030,93 @@ pub(crate) mod tests {
         assert_abs_diff_eq!(bad.residual_n, -3000.0, epsilon = 1e-6);
         assert!(bad.mismatch);
         assert!(bad.front_margin_from_load_cell_rad < lc.front_margin_from_load_cell_rad);
+    }
+
+    /// Random tilted, accelerated samples with a load-cell reading, payload known.
+    fn varied_samples(n: usize) -> impl Iterator<Item = Sample> {
+        let mut next = crate::xorshift::uniform(0x9E37_79B9_7F4A_7C15);
+        (0..n).map(move |k| {
+            let att = Attitude {
+                pitch_rad: 0.3 * (next() - 0.5),
+                roll_rad: 0.5 * (next() - 0.5),
+            };
+            let mut s = Sample::at_rest(
+                k as u64,
+                att,
+                -0.17 + 1.2 * next(),
+                1.24 * next(),
+                1600.0 * next(),
+            );
+            s.accel_mps2 = Vector3::new(4.0 * (next() - 0.5), 2.0 * (next() - 0.5), 0.0);
+            s.roll_rate_rad_s = 0.4 * (next() - 0.5);
+            s.rear_axle_load_n = Some(-2_000.0 + 22_000.0 * next());
+            s
+        })
+    }
+
+    #[test]
+    fn the_load_cell_margin_is_the_difference_of_its_two_angles() {
+        // The margin is computed as one atan2 of arguments scaled by the total reaction;
+        // from its definition it is atan2(b − x_G, z_G) − atan2(x_cp − x_G, z_G) with
+        // x_cp = b·(1 − R_cell/total).
+        for axle in [AxleMode::Free, AxleMode::Stops, AxleMode::Locked] {
+            let mut mon = monitor(axle);
+            let (mut checked, mut negative) = (0, 0);
+            for s in varied_samples(2000) {
+                let Ok(a) = mon.step(&s) else { continue };
+                let lc = a.load_cell.unwrap();
+                let b = mon.geometry().wheelbase_m;
+                let total = a.reactions.total_n();
+                let from_cell = mon.load_cell().reaction_n(lc.measured_n);
+                let x_cp = b * (1.0 - from_cell / total);
+                let (xg, zg) = (a.mass.cg_m.x, a.mass.cg_m.z);
+                let want = libm::atan2(b - xg, zg) - libm::atan2(x_cp - xg, zg);
+                assert_abs_diff_eq!(lc.front_margin_from_load_cell_rad, want, epsilon = 1e-12);
+                checked += 1;
+                negative += usize::from(want < 0.0);
+            }
+            assert!(checked > 1500 && negative > 50, "{checked} {negative}");
+        }
+    }
+
+    #[test]
+    fn si_and_the_critical_rate_match_their_public_definitions() {
+        // The monitor's SI comes from 2E and I_axis with one division; the public
+        // `critical_roll_rate` and `stability_index` are the reference.
+        use crate::indices::{critical_roll_rate, stability_index};
+        let mut mon = monitor(AxleMode::Stops);
+        let mut between = 0;
+        for s in varied_samples(4000) {
+            let Ok(a) = mon.step(&s) else { continue };
+            let (l, r) = (a.pyramid.side(Side::Left), a.pyramid.side(Side::Right));
+            let face = match (l, r) {
+                (Some(l), Some(r)) if l.plane_angle_rad < r.plane_angle_rad => l,
+                (_, Some(r)) => r,
+                (Some(l), None) => l,
+                (None, None) => unreachable!("every support here has two lateral sides"),
+            };
+            let sign = if face.side == Side::Left { -1.0 } else { 1.0 };
+            let rate = critical_roll_rate(
+                a.mass.mass_kg,
+                &a.mass.inertia_kgm2,
+                a.load.force_n.norm(),
+                face,
+            );
+            let si = stability_index(
+                sign * s.attitude.roll_rad,
+                a.indices.critical_roll_rad,
+                sign * s.roll_rate_rad_s,
+                rate,
+            );
+            assert_abs_diff_eq!(
+                a.indices.critical_roll_rate_rad_s,
+                rate,
+                epsilon = 1e-12 * rate.max(1.0)
+            );
+            assert_abs_diff_eq!(a.indices.si, si, epsilon = 1e-9);
+            between += usize::from(a.indices.si > 1.0 && a.indices.si < 99.0);
+        }
+        assert!(between > 500, "{between}");
     }
 
     #[test]
